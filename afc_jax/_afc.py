@@ -1,0 +1,140 @@
+"""The two kinds of AFC: the linear programs of eqs (13) and (15), verdicts and the quality Q.
+
+For every scene and every direction e in {+e_k, -e_k}:
+- first kind, object i (eq 13):  M_Bi e = (D_B^T V lam)_i,  A V lam = 0,  lam >= 0;
+- second kind (eq 15):           M_B D_G e = D_B^T V lam,  lam >= 0.  (A V lam = 0 is implied because
+  D_O D_G = 0, so those rows are dropped; keeping them changes no feasible set.)
+Each minimises 1^T lam; z(e) is its optimal value (+inf when infeasible) and Q = 1 / max_e z(e).
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Float, Int
+
+from ._grasp import _mass_blocks, build_DB, build_DG, build_DO, build_MB, build_MB_inv, build_V, sizes
+from ._lp import INFEASIBLE, OPTIMAL, lp_solve
+from ._scene import SceneBatch
+
+
+def directions(q: int, dtype=jnp.float64) -> Float[Array, "2q q"]:
+    """The 2q unit accelerations +e_1..+e_q, -e_1..-e_q (in this order)."""
+    eye = jnp.eye(q, dtype=dtype)
+    return jnp.concatenate([eye, -eye], axis=0)
+
+
+def lp_programs(scene: SceneBatch) -> tuple[Float[Array, "M1 R N"], Float[Array, "M1 2q R"]]:
+    """Matrices and right-hand sides of one scene's programs.
+
+    Returns G (M + 1, R, N) and t (M + 1, 2q, R): entries 0..M-1 are the first-kind programs of each
+    object (eq 13), entry M the second-kind program (eq 15). Rows are zero-padded to
+    R = max(q + c C, q M); N = (F + C) h edges. Padded objects get t = 0.
+    """
+    q, c, _ = sizes(scene)
+    M = scene.masses.shape[0]
+    W = build_DB(scene).T @ build_V(scene)  # (Mq, N): wrench of each edge force on each object
+    AV = build_DO(scene) @ build_MB_inv(scene) @ W  # (Cc, N)
+    N = W.shape[1]
+    Cc = AV.shape[0]
+    R = max(q + Cc, q * M)
+    E = directions(q, W.dtype)
+    mask = scene.object_mask.astype(W.dtype)
+
+    G1 = jnp.concatenate([W.reshape(M, q, N), jnp.broadcast_to(AV, (M, Cc, N))], axis=1)
+    t1 = jnp.einsum("mab,eb->mea", _mass_blocks(scene), E) * mask[:, None, None]
+    t1 = jnp.concatenate([t1, jnp.zeros((M, 2 * q, Cc), W.dtype)], axis=2)
+    G2 = W
+    t2 = (build_MB(scene) @ build_DG(scene) @ E.T).T  # (2q, Mq)
+
+    pad = lambda x, axis: jnp.pad(x, [(0, R - x.shape[axis]) if a == axis else (0, 0) for a in range(x.ndim)])  # noqa: E731
+    G = jnp.concatenate([pad(G1, 1), pad(G2, 0)[None]], axis=0)
+    t = jnp.concatenate([pad(t1, 2), pad(t2, 1)[None]], axis=0)
+    return G, t
+
+
+class AFCResult(eqx.Module):
+    """Verdicts and measures for a batch of scenes (leading axis B; M padded objects).
+
+    ``*_holds``: every program of that kind is feasible. ``*_decided``: the verdict is certain (all
+    programs converged, or one was proven infeasible); an undecided verdict must not be used.
+    ``z_first`` (B, M, 2q) and ``z_second`` (B, 2q) are the optimal values (+inf when infeasible),
+    ``status_*`` the LP result codes, ``quality_*`` the measure Q = 1 / max_e z(e) (0 when the kind fails).
+    """
+
+    first_per_object: Bool[Array, "B M"]
+    first_per_object_decided: Bool[Array, "B M"]
+    first_kind: Bool[Array, " B"]
+    first_decided: Bool[Array, " B"]
+    second_kind: Bool[Array, " B"]
+    second_decided: Bool[Array, " B"]
+    quality_first_per_object: Float[Array, "B M"]
+    quality_first: Float[Array, " B"]
+    quality_second: Float[Array, " B"]
+    z_first: Float[Array, "B M 2q"]
+    z_second: Float[Array, "B 2q"]
+    status_first: Int[Array, "B M 2q"]
+    status_second: Int[Array, "B 2q"]
+    rank_DB: Int[Array, " B"]
+    rank_DO: Int[Array, " B"]
+    iterations: Int[Array, " B"]
+
+
+def _rank(D: Float[Array, "B r c"], rtol: float) -> Int[Array, " B"]:
+    if D.shape[1] == 0 or D.shape[2] == 0:
+        return jnp.zeros(D.shape[0], jnp.int32)
+    s = jnp.linalg.svd(D, compute_uv=False)
+    top = jnp.max(s, axis=1, keepdims=True)
+    return jnp.sum(s > rtol * jnp.maximum(top, 1e-300), axis=1).astype(jnp.int32)
+
+
+def afc_from_lp(status, value, object_mask) -> dict:
+    """Verdicts and Q from the LP results of ``lp_programs`` (status, value: (B, M + 1, 2q))."""
+    opt = status == OPTIMAL
+    holds = jnp.all(opt, axis=-1)
+    fails = jnp.any(status == INFEASIBLE, axis=-1)
+    zmax = jnp.max(jnp.where(opt, value, jnp.inf), axis=-1)
+    Q = jnp.where(holds, 1.0 / jnp.maximum(zmax, 1e-300), 0.0)
+    M = object_mask.shape[1]
+    hold1, fail1, Q1 = holds[:, :M], fails[:, :M], Q[:, :M]
+    first = jnp.all(hold1 | ~object_mask, axis=1)
+    first_fail = jnp.any(fail1 & object_mask, axis=1)
+    return dict(
+        first_per_object=hold1 | ~object_mask,
+        first_per_object_decided=hold1 | fail1 | ~object_mask,
+        first_kind=first,
+        first_decided=first | first_fail,
+        second_kind=holds[:, M],
+        second_decided=holds[:, M] | fails[:, M],
+        quality_first_per_object=jnp.where(object_mask, Q1, jnp.inf),
+        quality_first=jnp.min(jnp.where(object_mask, Q1, jnp.inf), axis=1),
+        quality_second=Q[:, M],
+        z_first=jnp.where(opt[:, :M], value[:, :M], jnp.inf),
+        z_second=jnp.where(opt[:, M], value[:, M], jnp.inf),
+        status_first=status[:, :M],
+        status_second=status[:, M],
+    )
+
+
+def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9) -> AFCResult:
+    """Traceable body of :func:`analyse_batch`."""
+    G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
+    B, M1, R, N = G.shape
+    nd = t.shape[2]
+    Gb = jnp.broadcast_to(G[:, :, None], (B, M1, nd, R, N)).reshape(-1, R, N)
+    status, value, _, it = lp_solve(Gb, t.reshape(-1, R), chunk=lp_chunk)
+    status = status.reshape(B, M1, nd)
+    value = value.reshape(B, M1, nd)
+    out = afc_from_lp(status, value, batch.object_mask)
+    out["quality_first_per_object"] = jnp.where(batch.object_mask, out["quality_first_per_object"], 0.0)
+    rank_DB = _rank(jax.vmap(build_DB)(batch), rank_rtol)
+    rank_DO = _rank(jax.vmap(build_DO)(batch), rank_rtol)
+    iters = jnp.sum(it.reshape(B, -1), axis=1).astype(jnp.int32)
+    return AFCResult(**out, rank_DB=rank_DB, rank_DO=rank_DO, iterations=iters)
+
+
+@eqx.filter_jit
+def analyse_batch(batch: SceneBatch) -> AFCResult:
+    """First- and second-kind AFC for a padded batch of scenes: one jitted call (eqs 13, 15)."""
+    return analyse_batch_impl(batch)

@@ -1,0 +1,54 @@
+"""Point Jacobians and friction-cone edges, 2D and 3D (eqs 1, 2, 5).
+
+All functions act on one contact; vmap them for many.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+
+def perp(r: Float[Array, "2"]) -> Float[Array, "2"]:
+    """Rotate a 2D vector by +90 degrees: (-r_y, r_x)."""
+    return jnp.stack([-r[1], r[0]])
+
+
+def skew(r: Float[Array, "3"]) -> Float[Array, "3 3"]:
+    """The matrix (r x) with (r x) v = r x v."""
+    z = jnp.zeros((), r.dtype)
+    return jnp.array([[z, -r[2], r[1]], [r[2], z, -r[0]], [-r[1], r[0], z]])
+
+
+def point_jacobian(r: Float[Array, " d"]) -> Float[Array, "c q"]:
+    """D(r): velocity of the material point at lever r = p - p_i from the object's (v, w).
+
+    2D: [I_2, perp(r)] (2 x 3); 3D: [I_3, -(r x)] (3 x 6). D(r)^T f is the wrench (f, r x f).
+    """
+    d = r.shape[0]
+    if d == 2:
+        return jnp.concatenate([jnp.eye(2, dtype=r.dtype), perp(r)[:, None]], axis=1)
+    return jnp.concatenate([jnp.eye(3, dtype=r.dtype), -skew(r)], axis=1)
+
+
+def tangent_basis(n: Float[Array, "3"]) -> tuple[Float[Array, "3"], Float[Array, "3"]]:
+    """t1 = unit(n x a), a = e_x unless |n_x| >= 0.9 (then e_y); t2 = n x t1 (the note's convention)."""
+    a = jnp.where(jnp.abs(n[0]) >= 0.9, jnp.array([0.0, 1.0, 0.0], n.dtype), jnp.array([1.0, 0.0, 0.0], n.dtype))
+    t1 = jnp.cross(n, a)
+    t1 = t1 / jnp.linalg.norm(t1)
+    return t1, jnp.cross(n, t1)
+
+
+def cone_edges(n: Float[Array, " d"], mu: Float[Array, ""], h: int) -> Float[Array, "d h"]:
+    """Edge vectors of the linearised friction cone, as columns (eq 5), on the cone's boundary.
+
+    2D: n + mu t, n - mu t with t = perp(n) (h is ignored). 3D: n + mu (cos(2 pi k/h) t1 + sin(2 pi k/h) t2),
+    k = 0..h-1. ``n`` must be a unit vector.
+    """
+    if n.shape[0] == 2:
+        t = perp(n)
+        return jnp.stack([n + mu * t, n - mu * t], axis=1)
+    t1, t2 = tangent_basis(n)
+    ang = 2.0 * jnp.pi * jnp.arange(h, dtype=n.dtype) / h
+    tang = jnp.cos(ang)[None, :] * t1[:, None] + jnp.sin(ang)[None, :] * t2[:, None]
+    return n[:, None] + mu * tang

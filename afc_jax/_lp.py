@@ -1,0 +1,241 @@
+"""Batched LP engine for the programs of eqs (13) and (15).
+
+Every program has the form
+
+    minimise 1^T lam   subject to   G lam = t,   lam >= 0,
+
+with a small dense G (R x N).  The engine is a two-phase primal simplex method on a dense tableau,
+written for a whole batch at once with the batch as the last (contiguous) axis, so every step is a
+handful of fused element-wise operations over the batch rather than a small LAPACK call per program
+(see ``shared/notes/performance.md``).  Why simplex and not an interior point method: for programs
+of ~10 x 10 a pivot costs one rank-1 update of the tableau (~R N flops, no factorisation), the
+number of pivots is of the order of R, and the method returns an exact vertex, an exact
+infeasibility verdict (phase-I optimum > 0) and needs no starting point.
+
+Robustness for the rank-deficient equality systems these problems produce:
+- rows are equilibrated (each row of [G | t] scaled to max-abs 1) and flipped so that t >= 0;
+- phase I starts from an all-artificial basis; an artificial that is still basic at zero level after
+  phase I (a redundant row) is pivoted out as soon as an entering column has a non-zero entry in its
+  row, so it can never become positive in phase II;
+- Dantzig's rule is used first and Bland's rule (which cannot cycle) after ``bland_after`` pivots;
+- a program that does not finish within ``max_iter`` pivots is reported as ``MAX_ITER``, never as a
+  verdict, and every optimal point is checked against the original constraints (``NUMERICAL`` if the
+  residual is too large).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+OPTIMAL = 0
+INFEASIBLE = 1
+MAX_ITER = 2
+NUMERICAL = 3
+STATUS_NAMES = {OPTIMAL: "optimal", INFEASIBLE: "infeasible", MAX_ITER: "max_iter", NUMERICAL: "numerical"}
+
+
+class LPResult(eqx.Module):
+    """Result of a batch of programs (leading axes are batch axes).
+
+    status: result code per program (OPTIMAL, INFEASIBLE, MAX_ITER, NUMERICAL).
+    value:  optimal value 1^T lam (``+inf`` unless status is OPTIMAL).
+    lam:    an optimal vertex (zeros unless OPTIMAL).
+    iterations: pivots taken.
+    """
+
+    status: Int[Array, "*batch"]
+    value: Float[Array, "*batch"]
+    lam: Float[Array, "*batch n"]
+    iterations: Int[Array, "*batch"]
+
+    @property
+    def feasible(self) -> Bool[Array, "*batch"]:
+        return self.status == OPTIMAL
+
+    @property
+    def converged(self) -> Bool[Array, "*batch"]:
+        return (self.status == OPTIMAL) | (self.status == INFEASIBLE)
+
+
+def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res):
+    """Two-phase simplex for a chunk. G: (B, R, N), t: (B, R)."""
+    B, R, N = G.shape
+    dtype = G.dtype
+    scale = jnp.maximum(jnp.max(jnp.abs(G), axis=2), jnp.abs(t))
+    scale = jnp.where(scale > 0, scale, 1.0)
+    sign = jnp.where(t < 0, -1.0, 1.0).astype(dtype)
+    Gs = G * (sign / scale)[:, :, None]
+    ts = t * sign / scale
+
+    # Tableau, batch last: rows 0..R-1 constraints, row R phase-II costs, row R+1 phase-I costs.
+    body = jnp.concatenate([jnp.transpose(Gs, (1, 2, 0)), ts.T[:, None, :]], axis=1)  # (R, N+1, B)
+    cost2 = jnp.concatenate([jnp.ones((1, N, B), dtype), jnp.zeros((1, 1, B), dtype)], axis=1)
+    cost1 = -jnp.sum(body, axis=0, keepdims=True)
+    T0 = jnp.concatenate([body, cost2, cost1], axis=0)  # (R+2, N+1, B)
+
+    basis0 = jnp.full((R, B), -1, jnp.int32)  # -1: artificial basic in this row
+    phase0 = jnp.ones((B,), jnp.int32)
+    status0 = jnp.full((B,), MAX_ITER, jnp.int32)
+    done0 = jnp.zeros((B,), bool)
+    it0 = jnp.zeros((B,), jnp.int32)
+    row_idx = jnp.arange(R, dtype=jnp.int32)[:, None]
+    row_idx2 = jnp.arange(R + 2, dtype=jnp.int32)[:, None]
+
+    def cond(state):
+        k, _, _, _, _, done, _ = state
+        return (k < max_iter) & ~jnp.all(done)
+
+    def step(state):
+        k, T, basis, phase, status, done, it = state
+        d = jnp.where(phase[None, :] == 1, T[R + 1, :N, :], T[R, :N, :])  # (N, B)
+        neg = d < -tol_cost
+        any_neg = jnp.any(neg, axis=0)
+        bland = it >= bland_after
+        j = jnp.where(bland, jnp.argmax(neg, axis=0), jnp.argmin(d, axis=0)).astype(jnp.int32)
+
+        w = -T[R + 1, N, :]
+        p1_end = (phase == 1) & (~any_neg | (w <= tol_feas))
+        infeasible = p1_end & (w > tol_feas)
+        optimal = (phase == 2) & ~any_neg
+        active = ~done
+        finish_inf = active & infeasible
+        finish_opt = active & optimal
+        to_p2 = active & p1_end & ~infeasible
+        pivoting = active & ~(p1_end | optimal)
+
+        colv = jnp.take_along_axis(T, j[None, None, :], axis=1)[:, 0, :]  # (R+2, B)
+        a = colv[:R]
+        rhs = jnp.maximum(T[:R, N, :], 0.0)
+        is_art = basis < 0
+        pos = a > tol_piv
+        ratio = jnp.where(pos, rhs / jnp.where(pos, a, 1.0), jnp.inf)
+        forced = (phase[None, :] == 2) & is_art & (jnp.abs(a) > tol_piv)
+        ratio = jnp.where(forced, -1.0, ratio)
+        rmin = jnp.min(ratio, axis=0)
+        ties = ratio <= rmin[None, :] + 1e-12 * (1.0 + jnp.abs(rmin[None, :]))
+        l_dantzig = jnp.argmax(jnp.where(ties, jnp.abs(a), -1.0), axis=0)
+        l_bland = jnp.argmin(jnp.where(ties, basis, N + 1), axis=0)
+        l = jnp.where(bland, l_bland, l_dantzig).astype(jnp.int32)
+        no_row = ~jnp.isfinite(rmin)
+        finish_num = pivoting & no_row
+        pivoting = pivoting & ~no_row
+
+        oh_l = (row_idx2 == l[None, :]).astype(dtype)  # (R+2, B)
+        prow = jnp.take_along_axis(T, l[None, None, :], axis=0)[0]  # (N+1, B)
+        piv = jnp.sum(a * oh_l[:R], axis=0)
+        piv = jnp.where(pivoting, piv, 1.0)
+        f = jnp.where(pivoting[None, :], colv - oh_l, 0.0)
+        T = T - f[:, None, :] * (prow / piv[None, :])[None, :, :]
+        basis = jnp.where(pivoting[None, :] & (row_idx == l[None, :]), j[None, :], basis)
+
+        status = jnp.where(finish_inf, INFEASIBLE, status)
+        status = jnp.where(finish_opt, OPTIMAL, status)
+        status = jnp.where(finish_num, NUMERICAL, status)
+        done = done | finish_inf | finish_opt | finish_num
+        phase = jnp.where(to_p2, 2, phase)
+        it = it + pivoting.astype(jnp.int32)
+        return k + 1, T, basis, phase, status, done, it
+
+    state = (jnp.int32(0), T0, basis0, phase0, status0, done0, it0)
+    _, T, basis, _, status, _, it = jax.lax.while_loop(cond, step, state)
+
+    rhs = T[:R, N, :]  # (R, B)
+    oh_b = (basis.T[:, :, None] == jnp.arange(N)[None, None, :]).astype(dtype)  # (B, R, N)
+    lam = jnp.einsum("brn,rb->bn", oh_b, rhs)
+    lam = jnp.maximum(lam, 0.0)
+    res = jnp.max(jnp.abs(jnp.einsum("brn,bn->br", Gs, lam) - ts), axis=1)
+    bad = (status == OPTIMAL) & ((res > tol_res) | ~jnp.all(jnp.isfinite(lam), axis=1))
+    status = jnp.where(bad, NUMERICAL, status)
+    ok = status == OPTIMAL
+    value = jnp.where(ok, jnp.sum(lam, axis=1), jnp.inf)
+    lam = jnp.where(ok[:, None], lam, 0.0)
+    return status, value, lam, it
+
+
+def auto_chunk(R: int, N: int) -> int:
+    """Programs per simplex loop: small, since a loop runs until its slowest program is done (measured
+    best at about 2,000 tableau entries per loop on a 2-core CPU, for 2D and 3D programs alike)."""
+    c = 4
+    while 2 * c * (R + 2) * (N + 1) <= 2048 and c < 128:
+        c *= 2
+    return c
+
+
+def lp_solve(G, t, *, chunk: int | None = None, max_iter: int | None = None, bland_after: int | None = None,
+             tol: dict | None = None):
+    """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R).
+
+    Runs chunks of ``chunk`` programs one after another (``lax.map``), each with its own simplex loop,
+    so a slow program holds back only its chunk. Returns (status, value, lam, iterations).
+    """
+    P, R, N = G.shape
+    tol = {**default_tolerances(G.dtype), **(tol or {})}
+    max_iter = int(max_iter if max_iter is not None else 10 * (R + N) + 50)
+    bland_after = int(bland_after if bland_after is not None else 2 * (R + N))
+    chunk = int(max(1, min(chunk or auto_chunk(R, N), P)))
+    nchunk = -(-P // chunk)
+    pad = nchunk * chunk - P
+    Gp = jnp.pad(G, ((0, pad), (0, 0), (0, 0)))
+    tp = jnp.pad(t, ((0, pad), (0, 0)))
+    kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
+    if nchunk == 1:
+        out = _solve_chunk(Gp, tp, **kw)
+    else:
+        out = jax.lax.map(lambda xs: _solve_chunk(*xs, **kw),
+                          (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R)))
+        out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
+    return tuple(o[:P] for o in out)
+
+
+@functools.partial(jax.jit, static_argnames=("chunk", "max_iter", "bland_after", "tol_items"))
+def _solve_jit(G, t, *, chunk, max_iter, bland_after, tol_items):
+    return lp_solve(G, t, chunk=chunk, max_iter=max_iter, bland_after=bland_after, tol=dict(tol_items))
+
+
+def default_tolerances(dtype) -> dict:
+    """Tolerances for the simplex engine, by precision (rows are equilibrated to max-abs 1)."""
+    if jnp.dtype(dtype) == jnp.float64:
+        return dict(tol_cost=1e-9, tol_piv=1e-9, tol_feas=1e-9, tol_res=1e-7)
+    return dict(tol_cost=1e-5, tol_piv=1e-5, tol_feas=1e-5, tol_res=1e-3)
+
+
+def solve_lp(
+    G: Float[Array, "*batch r n"],
+    t: Float[Array, "*batch r"],
+    *,
+    chunk: int | None = None,
+    max_iter: int | None = None,
+    bland_after: int | None = None,
+    **tolerances,
+) -> LPResult:
+    """Solve ``min 1^T lam  s.t.  G lam = t, lam >= 0`` for every program of a batch.
+
+    G: (..., R, N), t: (..., R), any number of leading batch axes.  Zero rows and zero columns
+    (padding) are allowed and change nothing.  Returns an :class:`LPResult` with the same batch axes.
+    ``max_iter`` caps the pivots (default ``10 (R + N) + 50``); programs that hit it get ``MAX_ITER``.
+    """
+    G = jnp.asarray(G)
+    t = jnp.asarray(t, dtype=G.dtype)
+    if G.ndim < 2 or t.shape != G.shape[:-1]:
+        raise ValueError(f"solve_lp: G has shape {G.shape} and t has shape {t.shape}; expected (..., R, N) and (..., R)")
+    if not jnp.issubdtype(G.dtype, jnp.floating):
+        G = G.astype(jnp.result_type(float))
+        t = t.astype(G.dtype)
+    batch = G.shape[:-2]
+    R, N = G.shape[-2:]
+    P = int(np.prod(batch)) if batch else 1
+    tol = default_tolerances(G.dtype)
+    unknown = set(tolerances) - set(tol)
+    if unknown:
+        raise TypeError(f"solve_lp: unknown tolerance(s) {sorted(unknown)}; expected some of {sorted(tol)}")
+    tol.update({k: float(v) for k, v in tolerances.items()})
+    status, value, lam, it = _solve_jit(G.reshape(P, R, N), t.reshape(P, R), chunk=chunk, max_iter=max_iter,
+                                        bland_after=bland_after, tol_items=tuple(sorted(tol.items())))
+    return LPResult(status=status.reshape(batch), value=value.reshape(batch), lam=lam.reshape(batch + (N,)),
+                    iterations=it.reshape(batch))

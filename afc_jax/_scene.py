@@ -1,0 +1,349 @@
+"""Scenes: validation of the JSON scene format (``shared/notes/afc-math.md``), the batched scene pytree,
+and padding of mixed-size scenes into a few bucketed shapes.
+
+Validation is host-side and plain Python (it must name the field that is wrong); everything after
+:func:`pack` is arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import equinox as eqx
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+
+class SceneError(ValueError):
+    """A scene failed validation. ``field`` names the offending field, e.g. ``fingers[2].normal``."""
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        self.message = message
+        super().__init__(f"{field}: {message}" if field else message)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One validated scene (host side, numpy). Normals are unit vectors pointing into the object
+    that receives the force; an object contact ``(i, l)`` carries the force of l on i."""
+
+    dim: int
+    positions: np.ndarray  # (m, d)
+    masses: np.ndarray  # (m,)
+    inertias: np.ndarray  # (m, k, k), k = 1 in 2D, 3 in 3D
+    finger_objects: np.ndarray  # (n,) int
+    finger_points: np.ndarray  # (n, d)
+    finger_normals: np.ndarray  # (n, d), unit
+    finger_mu: np.ndarray  # (n,)
+    contact_objects: np.ndarray  # (r, 2) int
+    contact_points: np.ndarray  # (r, d)
+    contact_normals: np.ndarray  # (r, d), unit
+    contact_mu: np.ndarray  # (r,)
+    friction_edges: int = 8
+    radii: np.ndarray | None = None  # (m,), optional, for drawing and builders
+    extra: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def m(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def n(self) -> int:
+        return int(self.finger_points.shape[0])
+
+    @property
+    def r(self) -> int:
+        return int(self.contact_points.shape[0])
+
+    @property
+    def edges_per_contact(self) -> int:
+        return 2 if self.dim == 2 else self.friction_edges
+
+    def to_json(self) -> dict:
+        """The scene in the note's JSON format."""
+        objs = []
+        for i in range(self.m):
+            o: dict[str, Any] = {"position": self.positions[i].tolist(), "mass": float(self.masses[i])}
+            o["inertia"] = float(self.inertias[i, 0, 0]) if self.dim == 2 else self.inertias[i].tolist()
+            if self.radii is not None:
+                o["radius"] = float(self.radii[i])
+            objs.append(o)
+        out: dict[str, Any] = {"dim": self.dim}
+        if self.dim == 3:
+            out["friction_edges"] = self.friction_edges
+        out["objects"] = objs
+        out["fingers"] = [{"object": int(self.finger_objects[j]), "point": self.finger_points[j].tolist(),
+                           "normal": self.finger_normals[j].tolist(), "mu": float(self.finger_mu[j])}
+                          for j in range(self.n)]
+        out["object_contacts"] = [{"objects": [int(a) for a in self.contact_objects[t]],
+                                   "point": self.contact_points[t].tolist(),
+                                   "normal": self.contact_normals[t].tolist(), "mu": float(self.contact_mu[t])}
+                                  for t in range(self.r)]
+        return out
+
+
+# ----------------------------------------------------------------------------------------- validation
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _number(x, where: str, *, positive=False, nonneg=False) -> float:
+    if not _is_number(x):
+        raise SceneError(where, f"must be a number, got {_show(x)}")
+    v = float(x)
+    if not math.isfinite(v):
+        raise SceneError(where, f"must be finite, got {v}")
+    if positive and not v > 0:
+        raise SceneError(where, f"must be positive, got {v}")
+    if nonneg and v < 0:
+        raise SceneError(where, f"must be >= 0, got {v}")
+    return v
+
+
+def _vector(x, d: int, where: str) -> list[float]:
+    if not isinstance(x, (list, tuple)):
+        raise SceneError(where, f"must be a list of {d} numbers, got {_show(x)}")
+    if len(x) != d:
+        raise SceneError(where, f"must have {d} components (dim = {d}), got {len(x)}")
+    return [_number(v, f"{where}[{k}]") for k, v in enumerate(x)]
+
+
+def _unit(x, d: int, where: str) -> list[float]:
+    v = _vector(x, d, where)
+    norm = math.sqrt(sum(c * c for c in v))
+    if not norm > 1e-12:
+        raise SceneError(where, "is a zero vector; a contact normal must be non-zero")
+    return [c / norm for c in v]
+
+
+def _index(x, m: int, where: str) -> int:
+    if not (isinstance(x, int) and not isinstance(x, bool)):
+        if isinstance(x, float) and x.is_integer():
+            x = int(x)
+        else:
+            raise SceneError(where, f"must be an object index (integer), got {_show(x)}")
+    if not 0 <= x < m:
+        raise SceneError(where, f"object index {x} is out of range: the scene has {m} object(s), indices 0..{m - 1}")
+    return x
+
+
+def _get(d: dict, key: str, where: str):
+    if key not in d:
+        raise SceneError(f"{where}.{key}" if where else key, "missing required field")
+    return d[key]
+
+
+def _list(x, where: str) -> list:
+    if not isinstance(x, list):
+        raise SceneError(where, f"must be a list, got {_show(x)}")
+    return x
+
+
+def _show(x) -> str:
+    s = repr(x)
+    return s if len(s) <= 40 else s[:37] + "..."
+
+
+def _inertia(x, dim: int, where: str) -> np.ndarray:
+    if dim == 2:
+        return np.array([[_number(x, where, positive=True)]])
+    if _is_number(x):
+        raise SceneError(where, "in 3D must be a 3x3 matrix or its diagonal (3 numbers), got a scalar")
+    x = _list(x, where)
+    if len(x) == 3 and all(_is_number(v) for v in x):
+        diag = [_number(v, f"{where}[{k}]", positive=True) for k, v in enumerate(x)]
+        return np.diag(diag)
+    if len(x) != 3:
+        raise SceneError(where, f"in 3D must be a 3x3 matrix or its diagonal (3 numbers), got {len(x)} entries")
+    H = np.array([_vector(row, 3, f"{where}[{k}]") for k, row in enumerate(x)])
+    scale = float(np.max(np.abs(H)))
+    if not np.allclose(H, H.T, rtol=0, atol=1e-9 * max(scale, 1e-300)):
+        raise SceneError(where, "must be a symmetric matrix")
+    ev = np.linalg.eigvalsh(0.5 * (H + H.T))
+    if not ev[0] > 1e-12 * max(scale, 1e-300):
+        raise SceneError(where, f"must be positive definite; smallest eigenvalue {ev[0]:.3g}")
+    return 0.5 * (H + H.T)
+
+
+def parse_scene(data: Any) -> Scene:
+    """Validate one scene in the note's JSON format (a dict) and return a :class:`Scene`.
+
+    Raises :class:`SceneError` naming the field that is wrong. A dict of the form
+    ``{"scene": {...}, ...}`` (as in the sample case files) is unwrapped.
+    """
+    if isinstance(data, dict) and "scene" in data and "objects" not in data:
+        data = data["scene"]
+    if not isinstance(data, dict):
+        raise SceneError("", f"a scene must be a JSON object, got {_show(data)}")
+    dim = _get(data, "dim", "")
+    if dim not in (2, 3) or isinstance(dim, bool):
+        raise SceneError("dim", f"must be 2 or 3, got {_show(dim)}")
+    h = data.get("friction_edges", 8)
+    if dim == 3:
+        if not (isinstance(h, int) and not isinstance(h, bool)) or h < 3:
+            raise SceneError("friction_edges", f"must be an integer >= 3, got {_show(h)}")
+    objects = _list(_get(data, "objects", ""), "objects")
+    if not objects:
+        raise SceneError("objects", "a scene needs at least one object")
+    pos, mass, iner, radii = [], [], [], []
+    has_radius = True
+    for i, o in enumerate(objects):
+        w = f"objects[{i}]"
+        if not isinstance(o, dict):
+            raise SceneError(w, f"must be a JSON object, got {_show(o)}")
+        pos.append(_vector(_get(o, "position", w), dim, f"{w}.position"))
+        mass.append(_number(_get(o, "mass", w), f"{w}.mass", positive=True))
+        iner.append(_inertia(_get(o, "inertia", w), dim, f"{w}.inertia"))
+        if "radius" in o:
+            radii.append(_number(o["radius"], f"{w}.radius", positive=True))
+        else:
+            has_radius = False
+    m = len(objects)
+    fingers = _list(data.get("fingers", []), "fingers")
+    fo, fp, fn, fm = [], [], [], []
+    for j, f in enumerate(fingers):
+        w = f"fingers[{j}]"
+        if not isinstance(f, dict):
+            raise SceneError(w, f"must be a JSON object, got {_show(f)}")
+        fo.append(_index(_get(f, "object", w), m, f"{w}.object"))
+        fp.append(_vector(_get(f, "point", w), dim, f"{w}.point"))
+        fn.append(_unit(_get(f, "normal", w), dim, f"{w}.normal"))
+        fm.append(_number(_get(f, "mu", w), f"{w}.mu", nonneg=True))
+    contacts = _list(data.get("object_contacts", []), "object_contacts")
+    co, cp, cn, cm = [], [], [], []
+    for t, c in enumerate(contacts):
+        w = f"object_contacts[{t}]"
+        if not isinstance(c, dict):
+            raise SceneError(w, f"must be a JSON object, got {_show(c)}")
+        pair = _list(_get(c, "objects", w), f"{w}.objects")
+        if len(pair) != 2:
+            raise SceneError(f"{w}.objects", f"must list exactly 2 object indices, got {len(pair)}")
+        a, b = (_index(pair[k], m, f"{w}.objects[{k}]") for k in range(2))
+        if a == b:
+            raise SceneError(f"{w}.objects", f"an object contact needs two different objects, got [{a}, {b}]")
+        co.append((a, b))
+        cp.append(_vector(_get(c, "point", w), dim, f"{w}.point"))
+        cn.append(_unit(_get(c, "normal", w), dim, f"{w}.normal"))
+        cm.append(_number(_get(c, "mu", w), f"{w}.mu", nonneg=True))
+    d = dim
+    return Scene(
+        dim=dim,
+        positions=np.array(pos, float).reshape(m, d),
+        masses=np.array(mass, float),
+        inertias=np.stack(iner),
+        finger_objects=np.array(fo, np.int32).reshape(-1),
+        finger_points=np.array(fp, float).reshape(-1, d),
+        finger_normals=np.array(fn, float).reshape(-1, d),
+        finger_mu=np.array(fm, float).reshape(-1),
+        contact_objects=np.array(co, np.int32).reshape(-1, 2),
+        contact_points=np.array(cp, float).reshape(-1, d),
+        contact_normals=np.array(cn, float).reshape(-1, d),
+        contact_mu=np.array(cm, float).reshape(-1),
+        friction_edges=int(h) if dim == 3 else 2,
+        radii=np.array(radii, float) if has_radius else None,
+    )
+
+
+# ---------------------------------------------------------------------------------- batched pytree
+
+class SceneBatch(eqx.Module):
+    """A batch of scenes of one padded shape: leading axis B; sizes are static fields.
+
+    Padded objects, fingers and object contacts carry ``*_mask == False`` and change no verdict.
+    """
+
+    positions: Float[Array, "B M d"]
+    masses: Float[Array, "B M"]
+    inertias: Float[Array, "B M k k"]
+    object_mask: Bool[Array, "B M"]
+    finger_objects: Int[Array, "B F"]
+    finger_points: Float[Array, "B F d"]
+    finger_normals: Float[Array, "B F d"]
+    finger_mu: Float[Array, "B F"]
+    finger_mask: Bool[Array, "B F"]
+    contact_objects: Int[Array, "B C 2"]
+    contact_points: Float[Array, "B C d"]
+    contact_normals: Float[Array, "B C d"]
+    contact_mu: Float[Array, "B C"]
+    contact_mask: Bool[Array, "B C"]
+    dim: int = eqx.field(static=True)
+    friction_edges: int = eqx.field(static=True)
+
+    @property
+    def shape_key(self) -> tuple:
+        return (self.dim, self.friction_edges, self.positions.shape[1], self.finger_points.shape[1],
+                self.contact_points.shape[1])
+
+
+def bucket_size(x: int) -> int:
+    """Padded size for a count: 0-4 exact, then 6, 8, 12, 16, 24, 32, ... (about 1.5x steps)."""
+    if x <= 4:
+        return x
+    b = 4
+    while b < x:
+        b = b * 3 // 2 if (b & (b - 1)) == 0 else b * 4 // 3
+    return b
+
+
+def pack(scenes: Sequence[Scene], *, M: int | None = None, F: int | None = None, C: int | None = None,
+         dtype=np.float64) -> SceneBatch:
+    """Stack scenes of one dim (and one ``friction_edges`` in 3D) into a padded :class:`SceneBatch`."""
+    if not scenes:
+        raise ValueError("pack: no scenes")
+    dim = scenes[0].dim
+    h = scenes[0].edges_per_contact
+    for s in scenes:
+        if s.dim != dim or s.edges_per_contact != h:
+            raise ValueError("pack: all scenes of a batch must share dim and friction_edges; use group()")
+    M = M if M is not None else max(s.m for s in scenes)
+    F = F if F is not None else max(s.n for s in scenes)
+    C = C if C is not None else max(s.r for s in scenes)
+    B, d, k = len(scenes), dim, (1 if dim == 2 else 3)
+    pos = np.zeros((B, M, d)); mass = np.ones((B, M)); iner = np.tile(np.eye(k), (B, M, 1, 1))
+    omask = np.zeros((B, M), bool)
+    fo = np.zeros((B, F), np.int32); fp = np.zeros((B, F, d)); fn = np.zeros((B, F, d)); fn[..., 0] = 1
+    fm = np.zeros((B, F)); fmask = np.zeros((B, F), bool)
+    co = np.zeros((B, C, 2), np.int32); co[..., 1] = min(1, M - 1)
+    cp = np.zeros((B, C, d)); cn = np.zeros((B, C, d)); cn[..., 0] = 1
+    cm = np.zeros((B, C)); cmask = np.zeros((B, C), bool)
+    for b, s in enumerate(scenes):
+        if s.m > M or s.n > F or s.r > C:
+            raise ValueError(f"pack: scene {b} has (m, n, r) = {(s.m, s.n, s.r)}, larger than the padding {(M, F, C)}")
+        pos[b, :s.m] = s.positions; mass[b, :s.m] = s.masses; iner[b, :s.m] = s.inertias; omask[b, :s.m] = True
+        fo[b, :s.n] = s.finger_objects; fp[b, :s.n] = s.finger_points; fn[b, :s.n] = s.finger_normals
+        fm[b, :s.n] = s.finger_mu; fmask[b, :s.n] = True
+        co[b, :s.r] = s.contact_objects; cp[b, :s.r] = s.contact_points; cn[b, :s.r] = s.contact_normals
+        cm[b, :s.r] = s.contact_mu; cmask[b, :s.r] = True
+    f = lambda x: np.asarray(x, dtype)  # noqa: E731
+    return SceneBatch(f(pos), f(mass), f(iner), omask, fo, f(fp), f(fn), f(fm), fmask, co, f(cp), f(cn), f(cm),
+                      cmask, dim=dim, friction_edges=h)
+
+
+def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:
+    """Group scene indices by padded shape key ``(dim, edges, M, F, C)``.
+
+    Sizes are bucketed (:func:`bucket_size`); buckets holding fewer than ``min_group`` scenes are merged
+    into one shape per (dim, edges), the elementwise maximum of theirs, so a file of many small mixed
+    scenes compiles once per dimension while a large uniform batch keeps its tight shape.
+    """
+    exact: dict[tuple, list[int]] = {}
+    for k, s in enumerate(scenes):
+        key = (s.dim, s.edges_per_contact, bucket_size(s.m), bucket_size(s.n), bucket_size(s.r))
+        exact.setdefault(key, []).append(k)
+    out: dict[tuple, list[int]] = {}
+    small: dict[tuple, list[tuple]] = {}
+    for key, idx in exact.items():
+        if len(idx) >= min_group:
+            out[key] = idx
+        else:
+            small.setdefault(key[:2], []).append(key)
+    for head, keys in small.items():
+        merged = head + tuple(max(k[i] for k in keys) for i in (2, 3, 4))
+        out.setdefault(merged, [])
+        for k in keys:
+            out[merged].extend(exact[k])
+    return {k: sorted(v) for k, v in out.items()}

@@ -1,0 +1,110 @@
+"""Command line: ``afc-jax check FILE...``.
+
+Exit status: 0 when every scene was answered, 1 when any scene had an error, 2 for a usage error or a
+file that cannot be read (the other files are still answered).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+
+def _enable_compilation_cache() -> None:
+    """Persistent XLA cache (``$AFC_JAX_CACHE_DIR``, default ``~/.cache/afc-jax``; empty disables)."""
+    import jax
+
+    path = os.environ.get("AFC_JAX_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "afc-jax"))
+    if not path:
+        return
+    try:
+        os.makedirs(path, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    except Exception:  # a cache is an optimisation only
+        pass
+
+
+def _fmt_q(x: float) -> str:
+    return f"{x:.3g}" if x > 0 else "0"
+
+
+def _yn(v) -> str:
+    return "?" if v is None else ("yes" if v else "no")
+
+
+def _table_row(rec: dict) -> str:
+    head = f"{rec['file']}:{rec['index']}"
+    if "error" in rec:
+        return f"{head:<28} ERROR  {rec['error']}"
+    fk, sk = rec["first_kind"], rec["second_kind"]
+    per = "".join("?" if v is None else ("+" if v else "-") for v in fk["per_object"])
+    nec = rec["necessary"]
+    nec_ok = "ok" if nec["second_kind_fingers"]["holds"] and nec["second_kind_rank_DB"]["holds"] else "fails"
+    return (f"{head:<28} {rec['dim']}D {rec['m']:>2} {rec['n']:>3} {rec['r']:>3}  {_yn(fk['holds']):<4}"
+            f" {per:<8} {_fmt_q(fk['quality']):>9}  {_yn(sk['holds']):<4} {_fmt_q(sk['quality']):>9}"
+            f"  {rec['rank_DB']:>3} {rec['rank_DO']:>3}  {nec_ok}")
+
+
+TABLE_HEADER = (f"{'scene':<28} dim  m   n   r  1st  objects   Q_first  2nd   Q_second  rkB rkO  2nd-kind counts")
+
+
+def cmd_check(args) -> int:
+    from .analysis import analyse
+    from .io import FileError, read_records
+
+    records, file_errors = [], []
+    for path in args.files:
+        try:
+            records.extend(read_records(path))
+        except FileError as e:
+            file_errors.append(str(e))
+            print(f"afc-jax: {e}", file=sys.stderr)
+    scenes = [r.scene for r in records if r.scene is not None]
+    bar = None
+    if not args.quiet and sys.stderr.isatty() and len(scenes) >= 256:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(scenes), unit="scene", file=sys.stderr, desc="afc-jax check")
+    try:
+        reports = iter(analyse(scenes, details=args.details, progress=bar.update if bar else None))
+    finally:
+        if bar is not None:
+            bar.close()
+    out = sys.stdout
+    if not args.json:
+        print(TABLE_HEADER, file=out)
+    n_err = 0
+    for r in records:
+        rec = {"file": r.file, "index": r.index}
+        if r.error is not None:
+            rec["error"] = r.error
+            n_err += 1
+        else:
+            rec.update(next(reports))
+        print(json.dumps(rec) if args.json else _table_row(rec), file=out)
+    if file_errors:
+        return 2
+    return 1 if n_err else 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="afc-jax", description="Active force closure of multiple objects "
+                                     "(Harada & Kaneko 2002), batched in JAX.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("check", help="first- and second-kind AFC verdicts for every scene of .json/.jsonl files")
+    p.add_argument("files", nargs="+", metavar="FILE", help=".json (one scene) or .jsonl (one scene per line)")
+    p.add_argument("--json", action="store_true", help="one JSON object per scene on stdout (default: a table)")
+    p.add_argument("--details", action="store_true", help="also report every z(e) and the LP pivot count")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    _enable_compilation_cache()
+    if args.command == "check":
+        return cmd_check(args)
+    return 2  # pragma: no cover
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

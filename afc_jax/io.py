@@ -1,0 +1,76 @@
+"""Host-side reading of scene files: ``.json`` (one scene) and ``.jsonl`` (one scene per line)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+from ._scene import Scene, SceneError, parse_scene
+
+
+class FileError(OSError):
+    """A scene file cannot be read at all (missing, unreadable, or not JSON where one scene is expected)."""
+
+
+@dataclass
+class Record:
+    """One scene of a file: ``scene`` when valid, else ``error`` (a message naming the field)."""
+
+    file: str
+    index: int
+    scene: Scene | None = None
+    error: str | None = None
+    raw: object = None
+
+
+def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False) -> Record:
+    try:
+        if obj is None:
+            obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        return Record(file, index, error=f"scene {index}: malformed JSON: {e.msg} (line {index + 1}, column {e.colno})")
+    try:
+        return Record(file, index, scene=parse_scene(obj), raw=obj if keep_raw else None)
+    except SceneError as e:
+        return Record(file, index, error=f"scene {index}: {e}", raw=obj if keep_raw else None)
+
+
+def read_records(path: str | Path, *, keep_raw: bool = False) -> Iterator[Record]:
+    """Yield a :class:`Record` per scene of a ``.json`` or ``.jsonl`` file, in file order.
+
+    A ``.jsonl`` file has one scene per non-blank line; a bad line gives a Record with ``error`` and the
+    others are still read. A ``.json`` file holds one scene (or a list of scenes). Raises
+    :class:`FileError` if the file cannot be read.
+    """
+    path = Path(path)
+    name = str(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise FileError(f"{name}: cannot read file: {e}") from e
+    if path.suffix == ".jsonl":
+        k = 0
+        for line in text.splitlines():
+            if line.strip():
+                yield _parse(name, k, line, keep_raw=keep_raw)
+                k += 1
+        return
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise FileError(f"{name}: malformed JSON: {e.msg} (line {e.lineno}, column {e.colno})") from e
+    items = obj if isinstance(obj, list) else [obj]
+    for k, item in enumerate(items):
+        yield _parse(name, k, None, obj=item, keep_raw=keep_raw)
+
+
+def load_scenes(path: str | Path) -> list[Scene]:
+    """All scenes of a file; raises :class:`SceneError` (naming the scene and field) on the first bad one."""
+    out = []
+    for rec in read_records(path):
+        if rec.error is not None:
+            raise SceneError("", f"{rec.file}: {rec.error}")
+        out.append(rec.scene)
+    return out
