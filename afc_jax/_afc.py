@@ -9,6 +9,8 @@ Each minimises 1^T lam; z(e) is its optimal value (+inf when infeasible) and Q =
 
 from __future__ import annotations
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -117,13 +119,14 @@ def afc_from_lp(status, value, object_mask) -> dict:
     )
 
 
-def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9) -> AFCResult:
+def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9,
+                       careful: bool = False) -> AFCResult:
     """Traceable body of :func:`analyse_batch`."""
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
     Gb = jnp.broadcast_to(G[:, :, None], (B, M1, nd, R, N)).reshape(-1, R, N)
-    status, value, _, it = lp_solve(Gb, t.reshape(-1, R), chunk=lp_chunk)
+    status, value, _, it = lp_solve(Gb, t.reshape(-1, R), chunk=lp_chunk, careful=careful)
     status = status.reshape(B, M1, nd)
     value = value.reshape(B, M1, nd)
     out = afc_from_lp(status, value, batch.object_mask)
@@ -134,7 +137,11 @@ def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_r
     return AFCResult(**out, rank_DB=rank_DB, rank_DO=rank_DO, iterations=iters)
 
 
-@eqx.filter_jit
-def analyse_batch(batch: SceneBatch) -> AFCResult:
-    """First- and second-kind AFC for a padded batch of scenes: one jitted call (eqs 13, 15)."""
-    return analyse_batch_impl(batch)
+@functools.partial(jax.jit, static_argnames="careful")
+def analyse_batch(batch: SceneBatch, careful: bool = False) -> AFCResult:
+    """First- and second-kind AFC for a padded batch of scenes: one jitted call (eqs 13, 15).
+
+    ``careful=True`` runs the LP engine's fallback settings (see ``lp_solve``); the host driver uses it
+    only for scenes with a program that did not converge the first time.
+    """
+    return analyse_batch_impl(batch, careful=careful)

@@ -88,13 +88,13 @@ def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, to
     row_idx2 = jnp.arange(R + 2, dtype=jnp.int32)[:, None]
 
     def cond(state):
-        k, _, _, _, _, done, _ = state
+        k, _, _, _, _, done, _, _ = state
         return (k < max_iter) & ~jnp.all(done)
 
     def step(state):
-        k, T, basis, phase, status, done, it = state
+        k, T, basis, phase, status, done, it, blocked = state
         d = jnp.where(phase[None, :] == 1, T[R + 1, :N, :], T[R, :N, :])  # (N, B)
-        neg = d < -tol_cost
+        neg = (d < -tol_cost) & ~blocked
         any_neg = jnp.any(neg, axis=0)
         bland = it >= bland_after
         j = jnp.where(bland, jnp.argmax(neg, axis=0), jnp.argmin(d, axis=0)).astype(jnp.int32)
@@ -122,8 +122,9 @@ def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, to
         l_dantzig = jnp.argmax(jnp.where(ties, jnp.abs(a), -1.0), axis=0)
         l_bland = jnp.argmin(jnp.where(ties, basis, N + 1), axis=0)
         l = jnp.where(bland, l_bland, l_dantzig).astype(jnp.int32)
-        no_row = ~jnp.isfinite(rmin)
-        finish_num = pivoting & no_row
+        # A column with no admissible pivot cannot improve (both objectives are bounded below), so its
+        # negative reduced cost is rounding noise: it is blocked until the next real pivot.
+        no_row = pivoting & ~jnp.isfinite(rmin)
         pivoting = pivoting & ~no_row
 
         oh_l = (row_idx2 == l[None, :]).astype(dtype)  # (R+2, B)
@@ -134,16 +135,17 @@ def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, to
         T = T - f[:, None, :] * (prow / piv[None, :])[None, :, :]
         basis = jnp.where(pivoting[None, :] & (row_idx == l[None, :]), j[None, :], basis)
 
+        blocked = jnp.where((pivoting | to_p2)[None, :], False, blocked)
+        blocked = blocked | (no_row[None, :] & (jnp.arange(N)[:, None] == j[None, :]))
         status = jnp.where(finish_inf, INFEASIBLE, status)
         status = jnp.where(finish_opt, OPTIMAL, status)
-        status = jnp.where(finish_num, NUMERICAL, status)
-        done = done | finish_inf | finish_opt | finish_num
+        done = done | finish_inf | finish_opt
         phase = jnp.where(to_p2, 2, phase)
         it = it + pivoting.astype(jnp.int32)
-        return k + 1, T, basis, phase, status, done, it
+        return k + 1, T, basis, phase, status, done, it, blocked
 
-    state = (jnp.int32(0), T0, basis0, phase0, status0, done0, it0)
-    _, T, basis, _, status, _, it = jax.lax.while_loop(cond, step, state)
+    state = (jnp.int32(0), T0, basis0, phase0, status0, done0, it0, jnp.zeros((N, B), bool))
+    _, T, basis, _, status, _, it, _ = jax.lax.while_loop(cond, step, state)
 
     rhs = T[:R, N, :]  # (R, B)
     oh_b = (basis.T[:, :, None] == jnp.arange(N)[None, None, :]).astype(dtype)  # (B, R, N)
@@ -168,11 +170,13 @@ def auto_chunk(R: int, N: int) -> int:
 
 
 def lp_solve(G, t, *, chunk: int | None = None, max_iter: int | None = None, bland_after: int | None = None,
-             tol: dict | None = None):
+             tol: dict | None = None, careful: bool = False):
     """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R).
 
     Runs chunks of ``chunk`` programs one after another (``lax.map``), each with its own simplex loop,
-    so a slow program holds back only its chunk. Returns (status, value, lam, iterations).
+    so a slow program holds back only its chunk. ``careful`` is the fallback for programs that ended
+    ``MAX_ITER`` or ``NUMERICAL``: Bland's rule from the first pivot, a 4x longer cap and a 100x stricter
+    pivot tolerance. Returns (status, value, lam, iterations).
     """
     P, R, N = G.shape
     tol = {**default_tolerances(G.dtype), **(tol or {})}
@@ -184,11 +188,16 @@ def lp_solve(G, t, *, chunk: int | None = None, max_iter: int | None = None, bla
     Gp = jnp.pad(G, ((0, pad), (0, 0), (0, 0)))
     tp = jnp.pad(t, ((0, pad), (0, 0)))
     kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
+    if careful:  # Bland's rule from the start, a 4x longer cap and a 100x stricter pivot tolerance
+        kw.update(max_iter=4 * max_iter, bland_after=0, tol_piv=100.0 * kw["tol_piv"])
+
+    def solve(Gc, tc):
+        return _solve_chunk(Gc, tc, **kw)
+
     if nchunk == 1:
-        out = _solve_chunk(Gp, tp, **kw)
+        out = solve(Gp, tp)
     else:
-        out = jax.lax.map(lambda xs: _solve_chunk(*xs, **kw),
-                          (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R)))
+        out = jax.lax.map(lambda xs: solve(*xs), (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R)))
         out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
     return tuple(o[:P] for o in out)
 

@@ -91,7 +91,10 @@ def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
-def _number(x, where: str, *, positive=False, nonneg=False) -> float:
+def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) -> float:
+    if type(x) is float and math.isfinite(x) and (x > 0 if positive else (x >= 0 if nonneg else True)):
+        return x  # fast path
+    where = where + suffix
     if not _is_number(x):
         raise SceneError(where, f"must be a number, got {_show(x)}")
     v = float(x)
@@ -104,7 +107,17 @@ def _number(x, where: str, *, positive=False, nonneg=False) -> float:
     return v
 
 
-def _vector(x, d: int, where: str) -> list[float]:
+_NUM = (float, int)
+
+
+def _vector(x, d: int, where: str, suffix: str = "") -> list[float]:
+    if type(x) is list and len(x) == d:  # fast path: plain finite numbers
+        try:
+            if all(type(c) in _NUM for c in x) and math.isfinite(math.fsum(x)):
+                return x
+        except OverflowError:
+            pass
+    where = where + suffix
     if not isinstance(x, (list, tuple)):
         raise SceneError(where, f"must be a list of {d} numbers, got {_show(x)}")
     if len(x) != d:
@@ -112,15 +125,18 @@ def _vector(x, d: int, where: str) -> list[float]:
     return [_number(v, f"{where}[{k}]") for k, v in enumerate(x)]
 
 
-def _unit(x, d: int, where: str) -> list[float]:
-    v = _vector(x, d, where)
-    norm = math.sqrt(sum(c * c for c in v))
+def _unit(x, d: int, where: str, suffix: str = "") -> list[float]:
+    v = _vector(x, d, where, suffix)
+    norm = math.hypot(*v)
     if not norm > 1e-12:
-        raise SceneError(where, "is a zero vector; a contact normal must be non-zero")
+        raise SceneError(where + suffix, "is a zero vector; a contact normal must be non-zero")
     return [c / norm for c in v]
 
 
-def _index(x, m: int, where: str) -> int:
+def _index(x, m: int, where: str, suffix: str = "") -> int:
+    if type(x) is int and 0 <= x < m:
+        return x  # fast path
+    where = where + suffix
     if not (isinstance(x, int) and not isinstance(x, bool)):
         if isinstance(x, float) and x.is_integer():
             x = int(x)
@@ -132,9 +148,10 @@ def _index(x, m: int, where: str) -> int:
 
 
 def _get(d: dict, key: str, where: str):
-    if key not in d:
-        raise SceneError(f"{where}.{key}" if where else key, "missing required field")
-    return d[key]
+    try:
+        return d[key]
+    except KeyError:
+        raise SceneError(f"{where}.{key}" if where else key, "missing required field") from None
 
 
 def _list(x, where: str) -> list:
@@ -148,9 +165,9 @@ def _show(x) -> str:
     return s if len(s) <= 40 else s[:37] + "..."
 
 
-def _inertia(x, dim: int, where: str) -> np.ndarray:
+def _inertia(x, dim: int, where: str) -> np.ndarray | float:
     if dim == 2:
-        return np.array([[_number(x, where, positive=True)]])
+        return _number(x, where, positive=True)
     if _is_number(x):
         raise SceneError(where, "in 3D must be a 3x3 matrix or its diagonal (3 numbers), got a scalar")
     x = _list(x, where)
@@ -195,11 +212,11 @@ def parse_scene(data: Any) -> Scene:
         w = f"objects[{i}]"
         if not isinstance(o, dict):
             raise SceneError(w, f"must be a JSON object, got {_show(o)}")
-        pos.append(_vector(_get(o, "position", w), dim, f"{w}.position"))
-        mass.append(_number(_get(o, "mass", w), f"{w}.mass", positive=True))
-        iner.append(_inertia(_get(o, "inertia", w), dim, f"{w}.inertia"))
+        pos.append(_vector(_get(o, "position", w), dim, w, ".position"))
+        mass.append(_number(_get(o, "mass", w), w, ".mass", positive=True))
+        iner.append(_inertia(_get(o, "inertia", w), dim, w + ".inertia"))
         if "radius" in o:
-            radii.append(_number(o["radius"], f"{w}.radius", positive=True))
+            radii.append(_number(o["radius"], w, ".radius", positive=True))
         else:
             has_radius = False
     m = len(objects)
@@ -209,10 +226,10 @@ def parse_scene(data: Any) -> Scene:
         w = f"fingers[{j}]"
         if not isinstance(f, dict):
             raise SceneError(w, f"must be a JSON object, got {_show(f)}")
-        fo.append(_index(_get(f, "object", w), m, f"{w}.object"))
-        fp.append(_vector(_get(f, "point", w), dim, f"{w}.point"))
-        fn.append(_unit(_get(f, "normal", w), dim, f"{w}.normal"))
-        fm.append(_number(_get(f, "mu", w), f"{w}.mu", nonneg=True))
+        fo.append(_index(_get(f, "object", w), m, w, ".object"))
+        fp.append(_vector(_get(f, "point", w), dim, w, ".point"))
+        fn.append(_unit(_get(f, "normal", w), dim, w, ".normal"))
+        fm.append(_number(_get(f, "mu", w), w, ".mu", nonneg=True))
     contacts = _list(data.get("object_contacts", []), "object_contacts")
     co, cp, cn, cm = [], [], [], []
     for t, c in enumerate(contacts):
@@ -222,19 +239,19 @@ def parse_scene(data: Any) -> Scene:
         pair = _list(_get(c, "objects", w), f"{w}.objects")
         if len(pair) != 2:
             raise SceneError(f"{w}.objects", f"must list exactly 2 object indices, got {len(pair)}")
-        a, b = (_index(pair[k], m, f"{w}.objects[{k}]") for k in range(2))
+        a, b = (_index(pair[k], m, w, f".objects[{k}]") for k in range(2))
         if a == b:
             raise SceneError(f"{w}.objects", f"an object contact needs two different objects, got [{a}, {b}]")
         co.append((a, b))
-        cp.append(_vector(_get(c, "point", w), dim, f"{w}.point"))
-        cn.append(_unit(_get(c, "normal", w), dim, f"{w}.normal"))
-        cm.append(_number(_get(c, "mu", w), f"{w}.mu", nonneg=True))
+        cp.append(_vector(_get(c, "point", w), dim, w, ".point"))
+        cn.append(_unit(_get(c, "normal", w), dim, w, ".normal"))
+        cm.append(_number(_get(c, "mu", w), w, ".mu", nonneg=True))
     d = dim
     return Scene(
         dim=dim,
         positions=np.array(pos, float).reshape(m, d),
         masses=np.array(mass, float),
-        inertias=np.stack(iner),
+        inertias=np.array(iner, float).reshape(m, 1, 1) if dim == 2 else np.stack(iner),
         finger_objects=np.array(fo, np.int32).reshape(-1),
         finger_points=np.array(fp, float).reshape(-1, d),
         finger_normals=np.array(fn, float).reshape(-1, d),

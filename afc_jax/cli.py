@@ -7,9 +7,17 @@ file that cannot be read (the other files are still answered).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
+
+
+def _configure_xla() -> None:
+    """Before JAX starts its CPU backend: single-threaded Eigen, which avoids an intermittent wedge of
+    XLA's CPU thread pool seen here on large vmapped batches (the process hung in block_until_ready
+    at 0% CPU). A user's own XLA_FLAGS setting of it is kept."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_multi_thread_eigen" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false").strip()
 
 
 def _enable_compilation_cache() -> None:
@@ -35,47 +43,52 @@ def _yn(v) -> str:
     return "?" if v is None else ("yes" if v else "no")
 
 
-def _table_row(rec: dict) -> str:
+def _table_row(rec: dict, width: int) -> str:
     head = f"{rec['file']}:{rec['index']}"
     if "error" in rec:
-        return f"{head:<28} ERROR  {rec['error']}"
+        return f"{head:<{width}} ERROR  {rec['error']}"
     fk, sk = rec["first_kind"], rec["second_kind"]
     per = "".join("?" if v is None else ("+" if v else "-") for v in fk["per_object"])
     nec = rec["necessary"]
     nec_ok = "ok" if nec["second_kind_fingers"]["holds"] and nec["second_kind_rank_DB"]["holds"] else "fails"
-    return (f"{head:<28} {rec['dim']}D {rec['m']:>2} {rec['n']:>3} {rec['r']:>3}  {_yn(fk['holds']):<4}"
+    return (f"{head:<{width}} {rec['dim']}D {rec['m']:>2} {rec['n']:>3} {rec['r']:>3}  {_yn(fk['holds']):<4}"
             f" {per:<8} {_fmt_q(fk['quality']):>9}  {_yn(sk['holds']):<4} {_fmt_q(sk['quality']):>9}"
             f"  {rec['rank_DB']:>3} {rec['rank_DO']:>3}  {nec_ok}")
 
 
-TABLE_HEADER = (f"{'scene':<28} dim  m   n   r  1st  objects   Q_first  2nd   Q_second  rkB rkO  2nd-kind counts")
+def table_header(width: int) -> str:
+    return f"{'scene':<{width}} dim  m   n   r  1st  objects   Q_first  2nd   Q_second  rkB rkO  2nd-kind counts"
 
 
 def cmd_check(args) -> int:
-    from .analysis import analyse
-    from .io import FileError, read_records
+    from .analysis import Analyser, report
+    from .io import FileError, dumps, read_records
 
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(unit="scene", file=sys.stderr, desc="afc-jax check", delay=1.0)
+    analyser = Analyser(progress=bar.update if bar else None)
     records, file_errors = [], []
     for path in args.files:
         try:
-            records.extend(read_records(path))
+            for rec in read_records(path):  # validated while earlier chunks are being solved
+                records.append(rec)
+                if rec.scene is not None:
+                    analyser.add(rec.scene)
         except FileError as e:
             file_errors.append(str(e))
             print(f"afc-jax: {e}", file=sys.stderr)
-    scenes = [r.scene for r in records if r.scene is not None]
-    bar = None
-    if not args.quiet and sys.stderr.isatty() and len(scenes) >= 256:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(scenes), unit="scene", file=sys.stderr, desc="afc-jax check")
     try:
-        reports = iter(analyse(scenes, details=args.details, progress=bar.update if bar else None))
+        rows = iter(analyser.finish())
     finally:
         if bar is not None:
             bar.close()
     out = sys.stdout
     if not args.json:
-        print(TABLE_HEADER, file=out)
+        width = max([len(f"{r.file}:{r.index}") for r in records] + [5])
+        print(table_header(width), file=out)
     n_err = 0
     for r in records:
         rec = {"file": r.file, "index": r.index}
@@ -83,8 +96,8 @@ def cmd_check(args) -> int:
             rec["error"] = r.error
             n_err += 1
         else:
-            rec.update(next(reports))
-        print(json.dumps(rec) if args.json else _table_row(rec), file=out)
+            rec.update(report(r.scene, next(rows), details=args.details))
+        print(dumps(rec) if args.json else _table_row(rec, width), file=out)
     if file_errors:
         return 2
     return 1 if n_err else 0
@@ -100,6 +113,7 @@ def main(argv=None) -> int:
     p.add_argument("--details", action="store_true", help="also report every z(e) and the LP pivot count")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    _configure_xla()
     _enable_compilation_cache()
     if args.command == "check":
         return cmd_check(args)

@@ -139,13 +139,13 @@ def random_scene(rng: np.random.Generator, dim: int, m: int, n: int, *, mu: floa
 
 def random_scenes(count: int, seed: int = 0, *, dims=(2, 3), m_range=(1, 4), degenerate_fraction: float = 0.2,
                   per_contact_mu_fraction: float = 0.3) -> list[dict]:
-    """A reproducible mix of random scenes: m uniform in ``m_range``, n from 1 to 2 q m / c + 2."""
+    """A reproducible mix of random scenes: m uniform in ``m_range``, n uniform in 1..3m+2 (2D), 1..3m+3 (3D)."""
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(count):
         dim = int(rng.choice(dims))
         m = int(rng.integers(m_range[0], m_range[1] + 1))
-        n = int(rng.integers(1, (2 * m + 3 if dim == 2 else 2 * m + 4)))
+        n = int(rng.integers(1, (3 * m + 3 if dim == 2 else 3 * m + 4)))
         out.append(random_scene(rng, dim, m, n, degenerate=bool(rng.random() < degenerate_fraction),
                                 per_contact_mu=bool(rng.random() < per_contact_mu_fraction)))
     return out

@@ -9,6 +9,23 @@ from typing import Iterator
 
 from ._scene import Scene, SceneError, parse_scene
 
+try:  # orjson parses scene files about twice as fast; the standard library is the fallback
+    import orjson
+
+    _loads = orjson.loads
+    _DecodeError = orjson.JSONDecodeError
+except ImportError:  # pragma: no cover
+    _loads = json.loads
+    _DecodeError = json.JSONDecodeError
+
+
+def dumps(obj) -> str:
+    """Compact JSON for one output record."""
+    try:
+        return orjson.dumps(obj).decode()
+    except NameError:  # pragma: no cover
+        return json.dumps(obj, separators=(",", ":"))
+
 
 class FileError(OSError):
     """A scene file cannot be read at all (missing, unreadable, or not JSON where one scene is expected)."""
@@ -25,12 +42,19 @@ class Record:
     raw: object = None
 
 
-def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False) -> Record:
+def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, lineno: int = 1) -> Record:
     try:
         if obj is None:
-            obj = json.loads(text)
-    except json.JSONDecodeError as e:
-        return Record(file, index, error=f"scene {index}: malformed JSON: {e.msg} (line {index + 1}, column {e.colno})")
+            obj = _loads(text)
+    except _DecodeError:
+        try:  # the standard library's message says where
+            json.loads(text)
+            msg = "cannot be parsed"
+        except json.JSONDecodeError as e:
+            msg = f"{e.msg} (line {lineno}, column {e.colno})"
+        except ValueError as e:
+            msg = str(e)
+        return Record(file, index, error=f"scene {index}: malformed JSON: {msg}")
     try:
         return Record(file, index, scene=parse_scene(obj), raw=obj if keep_raw else None)
     except SceneError as e:
@@ -52,9 +76,9 @@ def read_records(path: str | Path, *, keep_raw: bool = False) -> Iterator[Record
         raise FileError(f"{name}: cannot read file: {e}") from e
     if path.suffix == ".jsonl":
         k = 0
-        for line in text.splitlines():
+        for lineno, line in enumerate(text.splitlines(), start=1):
             if line.strip():
-                yield _parse(name, k, line, keep_raw=keep_raw)
+                yield _parse(name, k, line, keep_raw=keep_raw, lineno=lineno)
                 k += 1
         return
     try:

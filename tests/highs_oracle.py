@@ -86,16 +86,23 @@ def matrices(scene: dict, mu_scale: float = 1.0) -> dict:
     return dict(q=q, m=m, W=W, AV=AV, blocks=blocks, MBDG=MB @ DG, DB=DB, DO=DO)
 
 
+class OracleUnknown(RuntimeError):
+    """HiGHS could not decide a program with any of its methods."""
+
+
 def _lp(G, t):
     """Optimal value of min 1^T lam s.t. G lam = t, lam >= 0 (inf if infeasible)."""
     if G.shape[1] == 0:
         return 0.0 if np.allclose(t, 0) else np.inf
-    r = linprog(np.ones(G.shape[1]), A_eq=G, b_eq=t, bounds=(0, None), method="highs")
-    if r.status == 0:
-        return float(r.fun)
-    if r.status == 2:
-        return np.inf
-    raise RuntimeError(f"HiGHS failed: status {r.status}: {r.message}")
+    messages = []
+    for method in ("highs", "highs-ds", "highs-ipm"):
+        r = linprog(np.ones(G.shape[1]), A_eq=G, b_eq=t, bounds=(0, None), method=method)
+        if r.status == 0:
+            return float(r.fun)
+        if r.status == 2:
+            return np.inf
+        messages.append(f"{method}: {r.message}")
+    raise OracleUnknown("; ".join(messages))
 
 
 def oracle(scene: dict, mu_scale: float = 1.0, *, all_values: bool = False) -> dict:

@@ -1,0 +1,90 @@
+"""Builders (eqs 1-8, 14) against the independent numpy construction, and their identities."""
+
+import jax
+import numpy as np
+import pytest
+
+import afc_jax
+from afc_jax import generate as gen
+from highs_oracle import matrices, rank
+
+
+def batch_of(scenes_json):
+    scenes = [afc_jax.parse_scene(s) for s in scenes_json]
+    return scenes, afc_jax.pack(scenes)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_matrices_match_numpy_reference(dim):
+    scenes_json = gen.random_scenes(40, seed=10 + dim, dims=(dim,))
+    scenes, batch = batch_of(scenes_json)
+    mats = afc_jax.grasp_matrices(batch)
+    q, c = (3, 2) if dim == 2 else (6, 3)
+    for b, (sj, s) in enumerate(zip(scenes_json, scenes)):
+        ref = matrices(sj)
+        m, n, r = s.m, s.n, s.r
+        F = batch.finger_points.shape[1]
+        DB = np.asarray(mats.D_B[b])
+        # unpadded blocks: finger rows 0..n, contact rows F..F+r
+        rows = np.r_[0:c * n, c * F:c * F + c * r]
+        np.testing.assert_allclose(DB[rows][:, :q * m], ref["DB"], atol=1e-12)
+        assert np.abs(np.delete(DB, rows, axis=0)).max(initial=0) == 0  # padding rows are zero
+        W = np.asarray(mats.D_B[b].T @ mats.V[b])
+        h = 2 if dim == 2 else 8
+        cols = np.r_[0:h * n, h * F:h * F + h * r]
+        np.testing.assert_allclose(W[:q * m][:, cols], ref["W"], atol=1e-12)
+        MB = np.asarray(mats.M_B[b])[:q * m, :q * m]
+        np.testing.assert_allclose(MB @ np.asarray(mats.D_G[b])[:q * m], ref["MBDG"], atol=1e-12)
+        # D_O D_G = 0: a rigid motion of the group keeps every object contact (why eq 15 drops A V lam = 0)
+        np.testing.assert_allclose(np.asarray(mats.D_O[b] @ mats.D_G[b]), 0, atol=1e-12)
+        # A = D_O M^-1 D_B^T
+        A = np.asarray(mats.A[b])
+        Minv = np.linalg.inv(np.asarray(mats.M_B[b]))
+        np.testing.assert_allclose(A, np.asarray(mats.D_O[b]) @ Minv @ DB.T, atol=1e-12)
+
+
+def test_point_jacobian_gives_wrench():
+    rng = np.random.default_rng(0)
+    for d in (2, 3):
+        r, f = rng.normal(size=d), rng.normal(size=d)
+        w = np.asarray(afc_jax.point_jacobian(r)).T @ f
+        np.testing.assert_allclose(w[:d], f)
+        moment = r[0] * f[1] - r[1] * f[0] if d == 2 else np.cross(r, f)
+        np.testing.assert_allclose(w[d:], moment, atol=1e-14)
+
+
+@pytest.mark.parametrize("dim,h", [(2, 2), (3, 4), (3, 8), (3, 16)])
+def test_cone_edges_lie_on_the_cone(dim, h):
+    rng = np.random.default_rng(h)
+    for _ in range(20):
+        n = rng.normal(size=dim)
+        n /= np.linalg.norm(n)
+        mu = rng.uniform(0, 2)
+        E = np.asarray(afc_jax.cone_edges(n, mu, h))
+        assert E.shape == (dim, h)
+        normal_part = n @ E
+        tangential = np.linalg.norm(E - np.outer(n, normal_part), axis=0)
+        np.testing.assert_allclose(normal_part, 1.0)
+        np.testing.assert_allclose(tangential, mu, atol=1e-12)
+
+
+def test_tangent_convention_switches_at_0_9():
+    t1, _ = afc_jax.tangent_basis(np.array([0.95, np.sqrt(1 - 0.95 ** 2), 0.0]))
+    np.testing.assert_allclose(np.asarray(t1), [0, 0, 1], atol=1e-12)  # n x e_y, normalised
+    t1, _ = afc_jax.tangent_basis(np.array([0.0, 0.0, 1.0]))
+    np.testing.assert_allclose(np.asarray(t1), [0, 1, 0], atol=1e-12)  # n x e_x
+
+
+def test_ranks_match_numpy():
+    scenes_json = gen.random_scenes(150, seed=21)
+    reps = afc_jax.analyse([afc_jax.parse_scene(s) for s in scenes_json])
+    for sj, rep in zip(scenes_json, reps):
+        ref = matrices(sj)
+        assert rep["rank_DB"] == rank(ref["DB"])
+        assert rep["rank_DO"] == rank(ref["DO"])
+
+
+def test_builders_are_jittable_per_scene_and_vmapped():
+    scenes, batch = batch_of(gen.random_scenes(8, seed=3, dims=(2,)))
+    DG = jax.jit(jax.vmap(afc_jax.build_DG))(batch)
+    assert DG.shape == (8, 3 * batch.masses.shape[1], 3)

@@ -1,0 +1,57 @@
+"""The command line as a user runs it."""
+
+import json
+import os
+import subprocess
+import sys
+
+from afc_jax.cli import main
+from conftest import ROOT
+
+EXPECTED = {  # file: (first kind, second kind)
+    "paper_case1.json": (False, False),
+    "paper_case2.json": (True, False),
+    "paper_case3.json": (True, True),
+    "line4_two_fingers.json": (True, False),
+    "two_discs_three_fingers.json": (True, False),
+    "spheres2_four_fingers.json": (True, False),
+    "spheres2_six_fingers.json": (True, True),
+}
+
+
+def test_check_json_records(capsys):
+    files = [str(ROOT / "examples" / name) for name in EXPECTED]
+    assert main(["check", "--json", "--quiet", *files]) == 0
+    out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert len(out) == len(files)
+    for rec, name in zip(out, EXPECTED):
+        assert rec["file"].endswith(name) and rec["index"] == 0
+        assert (rec["first_kind"]["holds"], rec["second_kind"]["holds"]) == EXPECTED[name]
+        assert set(rec) >= {"file", "index", "first_kind", "second_kind", "rank_DB", "rank_DO", "necessary"}
+        assert set(rec["first_kind"]) >= {"holds", "per_object", "quality"}
+        assert isinstance(rec["rank_DB"], int)
+        assert (rec["second_kind"]["quality"] > 0) == rec["second_kind"]["holds"]
+
+
+def test_table_output(capsys):
+    assert main(["check", str(ROOT / "examples" / "paper_case3.json")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split()[0] == "scene" and len(lines) == 2
+    assert "yes" in lines[1]
+
+
+def test_bundled_batch_with_errors(capsys):
+    rc = main(["check", "--json", str(ROOT / "examples" / "batch_with_errors.jsonl")])
+    out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert rc == 1
+    assert sum("error" in o for o in out) == 3 and len(out) == 10
+
+
+def test_console_script_runs():
+    env = dict(os.environ, AFC_JAX_CACHE_DIR="")
+    exe = [sys.executable, "-m", "afc_jax.cli"]
+    p = subprocess.run(exe + ["check", "--json", str(ROOT / "examples" / "paper_case2.json")],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    rec = json.loads(p.stdout)
+    assert rec["first_kind"]["holds"] is True and rec["second_kind"]["holds"] is False

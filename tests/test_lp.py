@@ -1,0 +1,94 @@
+"""The batched simplex engine against HiGHS, one program at a time."""
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+import afc_jax
+from afc_jax import INFEASIBLE, MAX_ITER, OPTIMAL, solve_lp
+
+
+def random_programs(rng, P, R, N):
+    G = rng.normal(size=(P, R, N))
+    G[::2, R - 3:] = np.einsum("pij,pjk->pik", rng.normal(size=(G[::2].shape[0], 3, R - 3)), G[::2, :R - 3])
+    x = np.abs(rng.normal(size=(P, N))) * (rng.random((P, N)) < 0.5)
+    t = np.einsum("prn,pn->pr", G, x)
+    t[1::3] = rng.normal(size=t[1::3].shape)  # mostly infeasible
+    t[::5, :3] = 0.0  # degenerate right-hand sides
+    G[::7, :, -2:] = 0.0  # zero (padding) columns
+    G[::11, -1, :] = 0.0  # zero rows
+    t[::11, -1] = 0.0
+    return G, t
+
+
+@pytest.mark.parametrize("R,N", [(7, 10), (9, 10), (13, 10), (12, 30)])
+def test_against_highs(R, N):
+    rng = np.random.default_rng(R * 100 + N)
+    G, t = random_programs(rng, 400, R, N)
+    res = solve_lp(G, t)
+    status, value = np.asarray(res.status), np.asarray(res.value)
+    assert set(np.unique(status)) <= {OPTIMAL, INFEASIBLE}
+    for p in range(len(G)):
+        ref = linprog(np.ones(N), A_eq=G[p], b_eq=t[p], bounds=(0, None), method="highs")
+        assert (ref.status == 0) == (status[p] == OPTIMAL), p
+        if ref.status == 0:
+            assert value[p] == pytest.approx(ref.fun, rel=1e-7, abs=1e-9)
+            lam = np.asarray(res.lam[p])
+            assert lam.min() >= 0
+            np.testing.assert_allclose(G[p] @ lam, t[p], atol=1e-7 * (1 + np.abs(t[p]).max()))
+        else:
+            assert np.isinf(value[p])
+
+
+def test_batch_axes_and_trivial_programs():
+    G = np.zeros((2, 3, 4, 5))
+    t = np.zeros((2, 3, 4))
+    t[1, 2, 0] = 1.0  # 0 = 1: infeasible
+    res = solve_lp(G, t)
+    assert res.status.shape == (2, 3)
+    assert res.lam.shape == (2, 3, 5)
+    assert int(res.status[1, 2]) == INFEASIBLE
+    assert int(res.status[0, 0]) == OPTIMAL and float(res.value[0, 0]) == 0.0
+
+
+def test_iteration_cap_is_reported_not_a_verdict():
+    rng = np.random.default_rng(3)
+    G, t = random_programs(rng, 64, 9, 10)
+    full = solve_lp(G, t)
+    capped = solve_lp(G, t, max_iter=2)
+    st = np.asarray(capped.status)
+    assert (st == MAX_ITER).any()
+    # a program is only called optimal/infeasible when it really finished, and then agrees
+    done = st != MAX_ITER
+    np.testing.assert_array_equal(st[done], np.asarray(full.status)[done])
+    assert np.all(np.isinf(np.asarray(capped.value)[st == MAX_ITER]))
+
+
+def test_bland_rule_alone_agrees():
+    rng = np.random.default_rng(4)
+    G, t = random_programs(rng, 200, 9, 10)
+    a, b = solve_lp(G, t), solve_lp(G, t, bland_after=0)
+    np.testing.assert_array_equal(np.asarray(a.status), np.asarray(b.status))
+    ok = np.asarray(a.status) == OPTIMAL
+    np.testing.assert_allclose(np.asarray(a.value)[ok], np.asarray(b.value)[ok], rtol=1e-8)
+
+
+def test_shape_errors():
+    with pytest.raises(ValueError, match="shape"):
+        solve_lp(np.zeros((3, 4)), np.zeros(4))
+    with pytest.raises(TypeError, match="tolerance"):
+        solve_lp(np.zeros((3, 4)), np.zeros(3), tol_bogus=1.0)
+
+
+def test_float32_programs():
+    """float32 is supported for the LP engine; verdicts agree on programs far from the boundary."""
+    rng = np.random.default_rng(5)
+    G, t = random_programs(rng, 300, 9, 10)
+    r64 = solve_lp(G, t)
+    r32 = solve_lp(G.astype(np.float32), t.astype(np.float32))
+    assert r32.value.dtype == np.float32
+    s64, s32 = np.asarray(r64.status), np.asarray(r32.status)
+    assert np.mean(s64 == s32) > 0.97
+    both = (s64 == OPTIMAL) & (s32 == OPTIMAL)
+    np.testing.assert_allclose(np.asarray(r32.value)[both], np.asarray(r64.value)[both], rtol=1e-3, atol=1e-4)
+    assert afc_jax.NUMERICAL not in set(np.unique(s64))

@@ -1,0 +1,88 @@
+"""Agreement with the independent HiGHS oracle on 2,000+ random 2D and 3D scenes (m = 1..4)."""
+
+import numpy as np
+import pytest
+
+import afc_jax
+from afc_jax import generate as gen
+from conftest import key_ours, key_ref
+from highs_oracle import OracleUnknown, oracle
+
+N_SCENES = 2000
+
+
+@pytest.fixture(scope="module")
+def random_set():
+    scenes = gen.random_scenes(N_SCENES, seed=2024)
+    # the paper-like degenerate family: collinear chains with fingers on the axes, mu on the boundary values
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        scenes.append(gen.random_scene(rng, int(rng.choice([2, 3])), int(rng.integers(1, 5)),
+                                       int(rng.integers(2, 9)), degenerate=True, mu=float(rng.choice([0.0, 0.5, 1.0]))))
+    # chains of discs with end fingers and a few more on the rims: where the first kind holds without the second
+    for _ in range(100):
+        m = int(rng.integers(2, 5))
+        sc = gen.end_fingers(gen.line_of_discs(m, mu=float(rng.uniform(0.4, 1.2))), mu=float(rng.uniform(0.4, 1.2)))
+        for _ in range(int(rng.integers(0, 3))):
+            sc["fingers"].append(gen.finger_on_disc(sc, int(rng.integers(m)), float(rng.uniform(0, 360)),
+                                                    mu=float(rng.uniform(0.4, 1.2))))
+        scenes.append(sc)
+    reports = afc_jax.analyse([afc_jax.parse_scene(s) for s in scenes])
+    return scenes, reports
+
+
+@pytest.mark.slow
+def test_verdicts_agree_where_robust(random_set):
+    scenes, reports = random_set
+    robust = agree = 0
+    disagreements = []
+    counts = {}
+    undecided = 0
+    for k, (s, r) in enumerate(zip(scenes, reports)):
+        try:
+            ref = key_ref(oracle(s))
+            stable = ref == key_ref(oracle(s, 0.97)) == key_ref(oracle(s, 1.03))
+        except OracleUnknown:  # HiGHS itself could not decide: not a reference
+            undecided += 1
+            continue
+        if stable:
+            robust += 1
+            counts[(s["dim"], ref[0], ref[2])] = counts.get((s["dim"], ref[0], ref[2]), 0) + 1
+            if key_ours(r) == ref:
+                agree += 1
+            else:
+                disagreements.append((k, key_ours(r), ref))
+    print(f"\nrobust scenes: {robust} of {len(scenes)} ({undecided} left out: HiGHS undecided); agree: {agree}; "
+          f"by (dim, first, second): {counts}")
+    assert disagreements == []
+    assert robust >= 0.9 * len(scenes)
+    # the set exercises every verdict in both dimensions
+    for dim in (2, 3):
+        for v in [(True, True), (True, False), (False, False)]:
+            assert counts.get((dim,) + v, 0) > 0, (dim, v)
+
+
+def test_every_verdict_is_decided(random_set):
+    _, reports = random_set
+    assert all("lp_warning" not in r for r in reports)
+    assert all(r["first_kind"]["holds"] is not None and r["second_kind"]["holds"] is not None for r in reports)
+
+
+def test_optimal_values_agree(random_set):
+    scenes, _ = random_set
+    sub = scenes[:150]
+    reps = afc_jax.analyse([afc_jax.parse_scene(s) for s in sub], details=True)
+    for s, r in zip(sub, reps):
+        ref = oracle(s, all_values=True)
+        ours = np.array([z if z is not None else np.inf for zs in r["z_first"] for z in zs]
+                        + [z if z is not None else np.inf for z in r["z_second"]])
+        theirs = np.array([z for zs in ref["z_first"] for z in zs] + list(ref["z_second"]))
+        both = np.isfinite(ours) & np.isfinite(theirs)
+        np.testing.assert_allclose(ours[both], theirs[both], rtol=1e-6)
+
+
+def test_second_kind_implies_first(random_set):
+    _, reports = random_set
+    for r in reports:
+        if r["second_kind"]["holds"]:
+            assert r["first_kind"]["holds"]
