@@ -1,15 +1,26 @@
 """afc-jax: batched active force closure (AFC) of multiple objects (Harada & Kaneko 2002).
 
-Importing afc_jax enables float64 in JAX (``jax_enable_x64``): verdicts are computed in float64 by
-default. Set the environment variable ``AFC_JAX_NO_X64=1`` before import to leave JAX's setting alone.
+Importing afc_jax changes three JAX settings, unless the environment variable
+``AFC_JAX_KEEP_JAX_CONFIG=1`` is set before import:
+- ``jax_enable_x64``: verdicts are computed in float64;
+- ``jax_cpu_enable_async_dispatch = False`` and, if JAX's CPU backend has not started yet,
+  ``--xla_cpu_multi_thread_eigen=false`` in ``XLA_FLAGS``: with the jaxlib used here (0.10.2) the
+  simplex loops hung intermittently in ``block_until_ready`` at 0% CPU without them (a known class of
+  XLA CPU runtime hangs; both settings are the documented workarounds).
 """
 
 import os as _os
 
-import jax as _jax
+if not _os.environ.get("AFC_JAX_KEEP_JAX_CONFIG"):
+    _flags = _os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_multi_thread_eigen" not in _flags:
+        _os.environ["XLA_FLAGS"] = (_flags + " --xla_cpu_multi_thread_eigen=false").strip()
 
-if not _os.environ.get("AFC_JAX_NO_X64"):
+import jax as _jax  # noqa: E402
+
+if not _os.environ.get("AFC_JAX_KEEP_JAX_CONFIG"):
     _jax.config.update("jax_enable_x64", True)
+    _jax.config.update("jax_cpu_enable_async_dispatch", False)
 
 from ._afc import AFCResult, analyse_batch, directions, lp_programs  # noqa: E402
 from ._contacts import cone_edges, point_jacobian, tangent_basis  # noqa: E402

@@ -11,15 +11,6 @@ import os
 import sys
 
 
-def _configure_xla() -> None:
-    """Before JAX starts its CPU backend: single-threaded Eigen, which avoids an intermittent wedge of
-    XLA's CPU thread pool seen here on large vmapped batches (the process hung in block_until_ready
-    at 0% CPU). A user's own XLA_FLAGS setting of it is kept."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_multi_thread_eigen" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false").strip()
-
-
 def _enable_compilation_cache() -> None:
     """Persistent XLA cache (``$AFC_JAX_CACHE_DIR``, default ``~/.cache/afc-jax``; empty disables)."""
     import jax
@@ -113,7 +104,6 @@ def main(argv=None) -> int:
     p.add_argument("--details", action="store_true", help="also report every z(e) and the LP pivot count")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
-    _configure_xla()
     _enable_compilation_cache()
     if args.command == "check":
         return cmd_check(args)

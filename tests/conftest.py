@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-import afc_jax  # noqa: F401  (enables float64)
+import afc_jax  # noqa: E402,F401  (enables float64 and the CPU hang workarounds, see afc_jax/__init__.py)
 
 TESTS = Path(__file__).parent
 ROOT = TESTS.parent
