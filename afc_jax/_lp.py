@@ -149,9 +149,9 @@ def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, to
 
     rhs = T[:R, N, :]  # (R, B)
     oh_b = (basis.T[:, :, None] == jnp.arange(N)[None, None, :]).astype(dtype)  # (B, R, N)
-    lam = jnp.einsum("brn,rb->bn", oh_b, rhs)
+    lam = jnp.sum(oh_b * rhs.T[:, :, None], axis=1)  # element-wise, not a dot: tiny dots are slow on CPU
     lam = jnp.maximum(lam, 0.0)
-    res = jnp.max(jnp.abs(jnp.einsum("brn,bn->br", Gs, lam) - ts), axis=1)
+    res = jnp.max(jnp.abs(jnp.sum(Gs * lam[:, None, :], axis=2) - ts), axis=1)
     bad = (status == OPTIMAL) & ((res > tol_res) | ~jnp.all(jnp.isfinite(lam), axis=1))
     status = jnp.where(bad, NUMERICAL, status)
     ok = status == OPTIMAL

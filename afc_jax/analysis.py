@@ -16,7 +16,7 @@ from ._afc import AFCResult, analyse_batch
 from ._lp import STATUS_NAMES
 from ._scene import Scene, bucket_size, group, pack
 
-CHUNK_SCENES = 2048
+CHUNK_SCENES = 4096
 
 _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_per_object", "z_first", "status_first")
 
@@ -29,23 +29,31 @@ def _chunk_size(n: int, chunk_scenes: int) -> int:
     return min(b, chunk_scenes)
 
 
-def _rows(res: AFCResult, part: list[int], scenes) -> list[dict]:
-    """Per-scene dicts of Python values from a batch result (padding removed)."""
-    fields = {name: np.asarray(getattr(res, name)).tolist() for name in res.__dataclass_fields__}
+_SUMMARY = ("first_per_object", "first_per_object_decided", "first_kind", "first_decided", "second_kind",
+            "second_decided", "quality_first_per_object", "quality_first", "quality_second", "rank_DB", "rank_DO")
+_DETAILS = ("z_first", "z_second", "status_first", "status_second", "iterations")
+
+
+def _rows(res: AFCResult, part: list[int], scenes, details: bool = True) -> list[dict]:
+    """Per-scene dicts of Python values from a batch result (padding removed). Without ``details`` only
+    the fields a report needs are converted (the per-direction arrays are the costly part), plus the
+    LP status codes of scenes with an unfinished program. ``undecided`` counts those programs."""
+    st1, st2 = np.asarray(res.status_first), np.asarray(res.status_second)
+    undecided = ((~np.isin(st1, (0, 1))).sum(axis=(1, 2)) + (~np.isin(st2, (0, 1))).sum(axis=1)).tolist()
+    names = _SUMMARY + (_DETAILS if details else ())
+    fields = {name: np.asarray(getattr(res, name)).tolist() for name in names}
     rows = []
     for b, k in enumerate(part):
         row = {name: v[b] for name, v in fields.items()}
+        row["undecided"] = undecided[b]
+        if undecided[b] and not details:
+            row["status_first"], row["status_second"] = st1[b].tolist(), st2[b].tolist()
         m = scenes[k].m
         for name in _PER_OBJECT:
-            row[name] = row[name][:m]
+            if name in row:
+                row[name] = row[name][:m]
         rows.append(row)
     return rows
-
-
-def _undecided(row: dict) -> int:
-    """Number of programs of a scene that ended MAX_ITER or NUMERICAL."""
-    return sum(c not in (0, 1) for zs in row["status_first"] for c in zs) + \
-        sum(c not in (0, 1) for c in row["status_second"])
 
 
 class Analyser:
@@ -60,8 +68,9 @@ class Analyser:
     """
 
     def __init__(self, *, chunk_scenes: int = CHUNK_SCENES, progress: Callable[[int], None] | None = None,
-                 eager: bool = False):
+                 eager: bool = False, details: bool = True):
         self.eager = eager
+        self.details = details
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
@@ -71,7 +80,7 @@ class Analyser:
 
     def _collect_one(self) -> None:
         part, res, careful = self.pending.pop(0)
-        self.done.append((part, _rows(jax.device_get(res), part, self.scenes)))
+        self.done.append((part, _rows(jax.device_get(res), part, self.scenes, self.details)))
         if self.progress is not None and not careful:
             self.progress(len(part))
 
@@ -102,8 +111,8 @@ class Analyser:
             self._collect_one()
         for part, rows in self.done:
             for k, row in zip(part, rows):
-                bad = _undecided(row)
-                if out[k] is not None and bad >= _undecided(out[k]):
+                bad = row["undecided"]
+                if out[k] is not None and bad >= out[k]["undecided"]:
                     continue  # a careful re-run that did no better keeps the first answer
                 out[k] = row
                 if bad:
@@ -129,11 +138,12 @@ class Analyser:
         return out  # type: ignore[return-value]
 
 
-def analyse_arrays(scenes: Sequence[Scene], *, chunk_scenes: int = CHUNK_SCENES,
+def analyse_arrays(scenes: Sequence[Scene], *, chunk_scenes: int = CHUNK_SCENES, details: bool = True,
                    progress: Callable[[int], None] | None = None) -> list[dict]:
     """Analyse scenes; return, per scene, a dict of Python values (the fields of :class:`AFCResult`,
-    unpadded). ``progress(k)`` is called with the number of scenes finished in each chunk."""
-    an = Analyser(chunk_scenes=chunk_scenes, progress=progress)
+    unpadded; without ``details`` not the per-direction ones). ``progress(k)`` is called with the
+    number of scenes finished in each chunk."""
+    an = Analyser(chunk_scenes=chunk_scenes, progress=progress, details=details)
     for s in scenes:
         an.add(s)
     return an.finish()
@@ -175,9 +185,9 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
     out = {"dim": scene.dim, "m": scene.m, "n": scene.n, "r": scene.r,
            "first_kind": first, "second_kind": second, "rank_DB": rank_DB, "rank_DO": rank_DO,
            "necessary": necessary_conditions(scene, rank_DB, rank_DO)}
-    codes = {c for zs in row["status_first"] for c in zs} | set(row["status_second"])
-    bad = sorted(STATUS_NAMES[c] for c in codes if c not in (0, 1))
-    if bad:
+    if row["undecided"]:
+        codes = {c for zs in row["status_first"] for c in zs} | set(row["status_second"])
+        bad = sorted(STATUS_NAMES[c] for c in codes if c not in (0, 1))
         out["lp_warning"] = ("some linear programs did not converge (" + ", ".join(bad)
                              + "); verdicts that depend on them are null")
     if details:
@@ -190,7 +200,7 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
 def analyse(scenes: Sequence[Scene], *, details: bool = False, chunk_scenes: int = CHUNK_SCENES,
             progress: Callable[[int], None] | None = None) -> list[dict]:
     """Verdicts for a list of validated scenes, as JSON-ready dicts (see :func:`report`)."""
-    rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, progress=progress)
+    rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress)
     return [report(s, r, details=details) for s, r in zip(scenes, rows)]
 
 

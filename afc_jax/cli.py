@@ -60,7 +60,7 @@ def cmd_check(args) -> int:
         from tqdm import tqdm
 
         bar = tqdm(unit="scene", file=sys.stderr, desc="afc-jax check", delay=1.0)
-    analyser = Analyser(progress=bar.update if bar else None)
+    analyser = Analyser(progress=bar.update if bar else None, details=args.details)
     records, file_errors = [], []
     for path in args.files:
         try:
