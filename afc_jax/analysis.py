@@ -14,7 +14,7 @@ import numpy as np
 
 from ._afc import AFCResult, analyse_batch
 from ._lp import STATUS_NAMES
-from ._scene import Scene, bucket_size, group, pack
+from ._scene import Scene, group, pack
 
 CHUNK_SCENES = 4096
 
@@ -57,84 +57,50 @@ def _rows(res: AFCResult, part: list[int], scenes, details: bool = True) -> list
 
 
 class Analyser:
-    """Streaming driver: ``add`` scenes as they are read, ``finish`` for their rows in input order.
+    """Driver: ``add`` scenes as they are read, ``finish`` for their rows in input order.
 
-    Scenes are buffered by bucketed shape and solved in chunks of ``chunk_scenes`` (dispatch is
-    asynchronous, so packing the next chunk overlaps the solve of the last). With ``eager=True`` a full
-    buffer is solved as soon as it fills, so that a caller reading a huge file holds at most a few chunks
-    of results in flight. Leftover buffers are merged into few shapes (``_scene.group``) at the end. Scenes with
-    a program that ended ``MAX_ITER`` or ``NUMERICAL`` are run again with the LP engine's careful
-    settings; what is still undecided then is reported as undecided.
+    At ``finish`` the scenes are grouped into few padded shapes (``_scene.group``) and solved in chunks
+    of ``chunk_scenes``, each padded to a power of two so that each shape compiles once. Scenes with a
+    program that ended ``MAX_ITER`` or ``NUMERICAL`` are run again with the LP engine's careful settings;
+    what is still undecided then is reported as undecided.
     """
 
     def __init__(self, *, chunk_scenes: int = CHUNK_SCENES, progress: Callable[[int], None] | None = None,
-                 eager: bool = False, details: bool = True):
-        self.eager = eager
+                 details: bool = True):
         self.details = details
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
-        self.buffers: dict[tuple, list[int]] = {}
-        self.pending: list[tuple[list[int], AFCResult, bool]] = []
-        self.done: list[tuple[list[int], list[dict]]] = []
-
-    def _collect_one(self) -> None:
-        part, res, careful = self.pending.pop(0)
-        self.done.append((part, _rows(jax.device_get(res), part, self.scenes, self.details)))
-        if self.progress is not None and not careful:
-            self.progress(len(part))
-
-    def _submit(self, key, part, careful=False):
-        _, _, M, F, C = key
-        bs = _chunk_size(len(part), self.chunk_scenes)
-        chunk = [self.scenes[k] for k in part]
-        chunk += [chunk[0]] * (bs - len(chunk))  # pad the batch with copies: same shape every call
-        # dispatch is asynchronous: the next chunk is packed while this one is solved
-        self.pending.append((part, analyse_batch(pack(chunk, M=M, F=F, C=C), careful=careful), careful))
-        if len(self.pending) > 1:
-            self._collect_one()
 
     def add(self, scene: Scene) -> int:
-        k = len(self.scenes)
         self.scenes.append(scene)
-        key = (scene.dim, scene.edges_per_contact, bucket_size(scene.m), bucket_size(scene.n), bucket_size(scene.r))
-        buf = self.buffers.setdefault(key, [])
-        buf.append(k)
-        if self.eager and len(buf) >= self.chunk_scenes:
-            self._submit(key, buf)
-            self.buffers[key] = []
-        return k
+        return len(self.scenes) - 1
 
-    def _drain(self, out: list) -> list[int]:
+    def _solve(self, idx: list[int], out: list, careful: bool) -> list[int]:
+        """Answer ``scenes[idx]`` into ``out``; return the indices with an unfinished program."""
         unconverged = []
-        while self.pending:
-            self._collect_one()
-        for part, rows in self.done:
-            for k, row in zip(part, rows):
-                bad = row["undecided"]
-                if out[k] is not None and bad >= out[k]["undecided"]:
-                    continue  # a careful re-run that did no better keeps the first answer
-                out[k] = row
-                if bad:
-                    unconverged.append(k)
-        self.done = []
-        return unconverged
-
-    def _submit_grouped(self, idx: list[int], careful: bool) -> None:
-        for key, members in group([self.scenes[k] for k in idx]).items():
+        for (_, _, M, F, C), members in group([self.scenes[k] for k in idx]).items():
             members = [idx[j] for j in members]
             for start in range(0, len(members), self.chunk_scenes):
-                self._submit(key, members[start:start + self.chunk_scenes], careful)
+                part = members[start:start + self.chunk_scenes]
+                chunk = [self.scenes[k] for k in part]
+                chunk += [chunk[0]] * (_chunk_size(len(part), self.chunk_scenes) - len(part))  # same shape
+                res = jax.device_get(analyse_batch(pack(chunk, M=M, F=F, C=C), careful=careful))
+                for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
+                    if out[k] is not None and row["undecided"] >= out[k]["undecided"]:
+                        continue  # a careful re-run that did no better keeps the first answer
+                    out[k] = row
+                    if row["undecided"]:
+                        unconverged.append(k)
+                if self.progress is not None and not careful:
+                    self.progress(len(part))
+        return unconverged
 
     def finish(self) -> list[dict]:
-        leftovers = [k for buf in self.buffers.values() for k in buf]
-        self.buffers = {}
-        self._submit_grouped(sorted(leftovers), careful=False)
         out: list[dict | None] = [None] * len(self.scenes)
-        retry = self._drain(out)
+        retry = self._solve(list(range(len(self.scenes))), out, careful=False)
         if retry:
-            self._submit_grouped(sorted(retry), careful=True)
-            self._drain(out)
+            self._solve(retry, out, careful=True)
         return out  # type: ignore[return-value]
 
 

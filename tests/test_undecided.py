@@ -1,0 +1,54 @@
+"""Unfinished programs: re-run with careful settings, and reported as undecided if they stay unfinished."""
+
+import numpy as np
+
+import afc_jax
+import afc_jax.analysis as analysis
+from afc_jax import MAX_ITER, generate as gen
+
+
+def scenes():
+    return [afc_jax.parse_scene(gen.paper_case(k)) for k in (1, 2, 3)]
+
+
+def test_careful_settings_agree():
+    batch = afc_jax.pack(scenes())
+    a, b = afc_jax.analyse_batch(batch), afc_jax.analyse_batch(batch, careful=True)
+    for name in ("first_kind", "second_kind", "first_per_object"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)))
+    np.testing.assert_allclose(np.asarray(a.quality_second), np.asarray(b.quality_second), rtol=1e-9)
+
+
+def _fake(fail_careful):
+    real = analysis.analyse_batch
+
+    def fake(batch, careful=False):
+        res = real(batch, careful=careful)
+        if careful and not fail_careful:
+            return res
+        st = np.asarray(res.status_first).copy()
+        st[0, 1, 4] = MAX_ITER  # scene 0, object 1, direction -e_2: pretend it did not finish
+        first_ok = np.asarray(res.first_per_object_decided).copy()
+        first_ok[0, 1] = False
+        decided = np.asarray(res.first_decided).copy()
+        decided[0] = False
+        return type(res)(**{**{k: getattr(res, k) for k in res.__dataclass_fields__}, "status_first": st,
+                            "first_per_object_decided": first_ok, "first_decided": decided,
+                            "first_per_object": np.asarray(res.first_per_object) & False,
+                            "first_kind": np.asarray(res.first_kind) & False})
+    return fake
+
+
+def test_unfinished_program_is_rerun(monkeypatch):
+    monkeypatch.setattr(analysis, "analyse_batch", _fake(fail_careful=False))
+    rep = afc_jax.analyse(scenes()[1:2])[0]  # case 2: the careful pass finishes it
+    assert rep["first_kind"]["holds"] is True and "lp_warning" not in rep
+
+
+def test_still_unfinished_is_null_with_warning(monkeypatch):
+    monkeypatch.setattr(analysis, "analyse_batch", _fake(fail_careful=True))
+    rep = afc_jax.analyse(scenes()[1:2])[0]
+    assert rep["first_kind"]["holds"] is None
+    assert rep["first_kind"]["per_object"][1] is None
+    assert "max_iter" in rep["lp_warning"]
+    assert rep["second_kind"]["holds"] is False  # decided programs keep their verdicts
