@@ -94,6 +94,41 @@ def cmd_check(args) -> int:
     return 1 if n_err else 0
 
 
+def cmd_sweep(args) -> int:
+    import json as _json
+
+    from .sweep import SpecError, load_spec, placements, run_sweep
+
+    try:
+        spec = _json.loads(open(args.spec).read())
+        _, _, axes, samples, seed = load_spec(spec)
+    except (OSError, ValueError) as e:
+        print(f"afc-jax sweep: {args.spec}: {e}", file=sys.stderr)
+        return 2
+    total = len(placements(axes, samples, seed)[0])
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
+    try:
+        summary = run_sweep(spec, args.out, memory_mb=args.memory_mb, progress=bar.update if bar else None)
+    except SpecError as e:
+        print(f"afc-jax sweep: {e}", file=sys.stderr)
+        return 2
+    finally:
+        if bar is not None:
+            bar.close()
+    if len(summary["shape"]) >= 2 and samples is None:
+        from .plot import heatmap
+
+        for kind in ("first", "second"):
+            heatmap(f"{args.out}/sweep.npz", kind, f"{args.out}/heatmap_{kind}.png")
+    print(_json.dumps({k: summary[k] for k in ("placements", "shape", "computed_now", "resumed_from_disk",
+                                                  "seconds_this_run", "placements_per_s_this_run", "counts")}))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="afc-jax", description="Active force closure of multiple objects "
                                      "(Harada & Kaneko 2002), batched in JAX.")
@@ -103,10 +138,17 @@ def main(argv=None) -> int:
     p.add_argument("--json", action="store_true", help="one JSON object per scene on stdout (default: a table)")
     p.add_argument("--details", action="store_true", help="also report every z(e) and the LP pivot count")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p = sub.add_parser("sweep", help="verdicts over a grid (or random sample) of finger placements")
+    p.add_argument("spec", metavar="SPEC.json")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (chunks, sweep.npz, sweep.json, heat maps)")
+    p.add_argument("--memory-mb", type=float, default=1024, help="memory budget that sets the chunk size")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     _enable_compilation_cache()
     if args.command == "check":
         return cmd_check(args)
+    if args.command == "sweep":
+        return cmd_sweep(args)
     return 2  # pragma: no cover
 
 

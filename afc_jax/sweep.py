@@ -1,0 +1,179 @@
+"""Placement sweeps: ``afc-jax sweep SPEC.json --out DIR`` (first part of the sweep issue).
+
+A spec holds a base scene (the note's format; objects need ``radius``) and the axes to vary::
+
+    {"scene": {...},
+     "axes": [{"name": "a0", "kind": "finger_angle", "finger": 0, "values": {"start": 0, "stop": 360, "num": 72}},
+              {"name": "mu", "kind": "mu", "values": [0.5, 1.0]}],
+     "samples": null, "seed": 0}
+
+``values`` is a list or ``{"start", "stop", "num"}`` (``numpy.linspace``, ``"endpoint"`` default false for
+angles, true otherwise). The grid is the Cartesian product of the axes; ``"samples": N`` draws N seeded
+random placements instead (each axis uniform over its range, or over its list for ``finger_object``).
+Placements are made on the device (``_placement.place``) and solved in chunks sized from a memory budget;
+each chunk is written to ``DIR/chunks/`` as it finishes, so a sweep that is interrupted resumes from the
+chunks already written when it is run again with the same spec and DIR.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._afc import analyse_batch_impl
+from ._placement import KINDS, place
+from ._scene import SceneError, pack, parse_scene
+
+RESULTS = ("first_kind", "first_kind_all", "second_kind", "quality_first", "quality_second", "undecided")
+
+
+class SpecError(ValueError):
+    """A sweep spec is invalid; the message names the field."""
+
+
+def _axis_values(ax: dict, where: str) -> np.ndarray:
+    vals = ax.get("values")
+    if isinstance(vals, list) and vals:
+        return np.asarray(vals, float)
+    if isinstance(vals, dict) and {"start", "stop", "num"} <= set(vals):
+        endpoint = vals.get("endpoint", not ax["kind"].startswith("finger_a") and ax["kind"] != "finger_elevation")
+        return np.linspace(float(vals["start"]), float(vals["stop"]), int(vals["num"]), endpoint=bool(endpoint))
+    raise SpecError(f"{where}.values: must be a non-empty list or {{start, stop, num}}")
+
+
+def load_spec(spec: dict):
+    """Validate a spec; returns (scene, radii, axes [(name, kind, finger, values)], samples, seed)."""
+    try:
+        scene = parse_scene(spec["scene"])
+    except KeyError:
+        raise SpecError("scene: missing required field") from None
+    except SceneError as e:
+        raise SpecError(f"scene.{e}") from None
+    if scene.radii is None:
+        raise SpecError("scene.objects[*].radius: a sweep needs every object's radius to place fingers")
+    axes = []
+    for k, ax in enumerate(spec.get("axes", [])):
+        where = f"axes[{k}]"
+        kind = ax.get("kind")
+        if kind not in KINDS:
+            raise SpecError(f"{where}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
+        if (kind == "finger_angle") != (scene.dim == 2) and kind in ("finger_angle", "finger_azimuth",
+                                                                     "finger_elevation"):
+            raise SpecError(f"{where}.kind: {kind} does not apply to a {scene.dim}D scene")
+        finger = -1
+        if kind != "mu":
+            finger = ax.get("finger")
+            if not isinstance(finger, int) or not 0 <= finger < scene.n:
+                raise SpecError(f"{where}.finger: must be a finger index 0..{scene.n - 1}, got {finger!r}")
+        vals = _axis_values(ax, where)
+        if kind == "finger_object" and not np.all((vals == np.round(vals)) & (vals >= 0) & (vals < scene.m)):
+            raise SpecError(f"{where}.values: object indices must be integers 0..{scene.m - 1}")
+        if kind == "mu" and np.any(vals < 0):
+            raise SpecError(f"{where}.values: mu must be >= 0")
+        axes.append((str(ax.get("name", f"{kind}{finger}")), kind, finger, vals))
+    if not axes:
+        raise SpecError("axes: a sweep needs at least one axis")
+    samples = spec.get("samples")
+    if samples is not None and (not isinstance(samples, int) or samples < 1):
+        raise SpecError(f"samples: must be a positive integer or null, got {samples!r}")
+    return scene, scene.radii, axes, samples, int(spec.get("seed", 0))
+
+
+def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
+    """All axis-value vectors (P, n_axes) and the result shape (grid shape, or (samples,))."""
+    if samples is None:
+        shape = tuple(len(a[3]) for a in axes)
+        grids = np.meshgrid(*[a[3] for a in axes], indexing="ij")
+        return np.stack([g.ravel() for g in grids], axis=1), shape
+    rng = np.random.default_rng(seed)
+    cols = []
+    for _, kind, _, vals in axes:
+        cols.append(rng.choice(vals, samples) if kind == "finger_object" else rng.uniform(vals.min(), vals.max(), samples))
+    return np.stack(cols, axis=1), (samples,)
+
+
+@functools.partial(jax.jit, static_argnames=("axes", "careful"))
+def _solve_chunk(base, radii, values, axes, careful=False):
+    batch = jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values)
+    res = analyse_batch_impl(batch, careful=careful)
+    undecided = ~(res.first_decided & res.second_decided)
+    return dict(first_kind=res.first_per_object, first_kind_all=res.first_kind, second_kind=res.second_kind,
+                quality_first=res.quality_first, quality_second=res.quality_second, undecided=undecided)
+
+
+def chunk_size(scene, memory_mb: float) -> int:
+    """Placements per chunk from a memory budget (tableaux, programs and results, with a 3x margin)."""
+    q, c, h = (3, 2, 2) if scene.dim == 2 else (6, 3, scene.friction_edges)
+    R = max(q + c * scene.r, q * scene.m)
+    N = (scene.n + scene.r) * h
+    per = (scene.m + 1) * 2 * q * ((R + 2) * (N + 1) + R * N + R) * 8 * 3
+    return int(max(256, min(1 << 20, memory_mb * 2**20 // per)))
+
+
+def _spec_hash(spec: dict) -> str:
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, progress=None) -> dict:
+    """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``."""
+    scene, radii, axes, samples, seed = load_spec(spec)
+    out = Path(out)
+    (out / "chunks").mkdir(parents=True, exist_ok=True)
+    digest = _spec_hash(spec)
+    stamp = out / "spec.json"
+    if stamp.exists() and json.loads(stamp.read_text()).get("hash") != digest:
+        raise SpecError(f"{out}: holds chunks of a different spec; use another --out or remove it")
+    stamp.write_text(json.dumps({"hash": digest, "spec": spec}, indent=1))
+    values, shape = placements(axes, samples, seed)
+    P = len(values)
+    size = chunk_size(scene, memory_mb)
+    base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
+    static_axes = tuple((kind, finger) for _, kind, finger, _ in axes)
+    t0 = time.perf_counter()
+    computed = 0
+    for k, start in enumerate(range(0, P, size)):
+        path = out / "chunks" / f"chunk_{k:06d}.npz"
+        n = min(size, P - start)
+        if path.exists():
+            if progress:
+                progress(n)
+            continue
+        vals = np.zeros((size, len(axes)))
+        vals[:n] = values[start:start + n]
+        vals[n:] = values[start]  # pad the last chunk: same shape, one compilation
+        res = jax.device_get(_solve_chunk(base, radii, vals, static_axes))
+        if res["undecided"][:n].any():  # the careful settings for a chunk with an unfinished program
+            again = jax.device_get(_solve_chunk(base, radii, vals, static_axes, careful=True))
+            use = res["undecided"] & ~again["undecided"]
+            res = {key: np.where(use.reshape(use.shape + (1,) * (v.ndim - 1)), again[key], v)
+                   for key, v in res.items()}
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, **{key: np.asarray(v)[:n] for key, v in res.items()})
+        os.replace(tmp, path)  # a chunk file exists only when complete
+        computed += n
+        if progress:
+            progress(n)
+    elapsed = time.perf_counter() - t0
+    parts = [np.load(out / "chunks" / f"chunk_{k:06d}.npz") for k in range(-(-P // size))]
+    arrays = {key: np.concatenate([p[key] for p in parts]) for key in RESULTS}
+    arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}
+    arrays.update({f"axis_{name}": vals for name, _, _, vals in axes})
+    np.savez_compressed(out / "sweep.npz", **arrays)
+    summary = {
+        "spec": spec, "placements": P, "shape": list(shape), "chunk": size,
+        "computed_now": computed, "resumed_from_disk": P - computed, "seconds_this_run": round(elapsed, 3),
+        "placements_per_s_this_run": round(computed / elapsed, 1) if computed and elapsed > 0 else None,
+        "counts": {"first_kind": int(arrays["first_kind_all"].sum()), "second_kind": int(arrays["second_kind"].sum()),
+                   "undecided": int(arrays["undecided"].sum())},
+        "precision": str(jnp.zeros(()).dtype), "jax": jax.__version__, "devices": [str(d) for d in jax.devices()],
+    }
+    (out / "sweep.json").write_text(json.dumps(summary, indent=1) + "\n")
+    return summary
