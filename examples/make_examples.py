@@ -36,12 +36,22 @@ NOTE_EXAMPLE = {
     "object_contacts": [{"objects": [0, 1], "point": [1, 0], "normal": [-1, 0], "mu": 1.0}],
 }
 
+def line3_three_fingers():
+    """Three unit discs in a line, one finger per disc (found by sweeps/specs/line3_three_fingers.json):
+    the second kind holds with three fingers, as eq (20) allows and unlike the paper's "four"."""
+    scene = g.line_of_discs(3)
+    scene["fingers"] = [g.finger_on_disc(scene, 0, 232.5), g.finger_on_disc(scene, 1, 90.0),
+                        g.finger_on_disc(scene, 2, 307.5)]
+    return scene
+
+
 EXAMPLES = {
     "paper_case1.json": g.paper_case(1),
     "paper_case2.json": g.paper_case(2),
     "paper_case3.json": g.paper_case(3),
     "line4_two_fingers.json": g.end_fingers(g.line_of_discs(4)),
     "two_discs_three_fingers.json": NOTE_EXAMPLE,
+    "line3_three_fingers_second_kind.json": line3_three_fingers(),
     "spheres2_four_fingers.json": spheres([[(-1, 0, 0), (0, 1, 0)], [(1, 0, 0), (0, -1, 0)]]),
     "spheres2_six_fingers.json": spheres([[(-1, 0, 0), (0, 1, 0), (0, -1, 0)], [(1, 0, 0), (0, 0, 1), (0, 0, -1)]]),
 }

@@ -16,6 +16,7 @@ EXPECTED = {  # file: (first kind, second kind)
     "two_discs_three_fingers.json": (True, False),
     "spheres2_four_fingers.json": (True, False),
     "spheres2_six_fingers.json": (True, True),
+    "line3_three_fingers_second_kind.json": (True, True),
 }
 
 
@@ -44,7 +45,8 @@ def test_bundled_batch_with_errors(capsys):
     rc = main(["check", "--json", str(ROOT / "examples" / "batch_with_errors.jsonl")])
     out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert rc == 1
-    assert sum("error" in o for o in out) == 3 and len(out) == 10
+    lines = (ROOT / "examples" / "batch_with_errors.jsonl").read_text().splitlines()
+    assert sum("error" in o for o in out) == 3 and len(out) == len(lines) == len(EXPECTED) + 3
 
 
 def test_console_script_runs():

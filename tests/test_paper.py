@@ -79,6 +79,17 @@ def test_second_kind_needs_four_fingers_claim_vs_eq20():
     assert r["second_kind"]["holds"] is False  # ... but this placement does not have it
 
 
+def test_three_fingers_suffice_for_second_kind_of_three_discs():
+    """Found by the line3 sweep: one finger per disc gives the second kind (eq 20: n >= 3), against the
+    paper's statement that four are needed; HiGHS agrees, also with mu scaled by 0.97 and 1.03."""
+    sj = json.loads((ROOT / "examples" / "line3_three_fingers_second_kind.json").read_text())
+    assert len(sj["fingers"]) == 3
+    r = afc_jax.check(sj)
+    assert r["second_kind"]["holds"] and r["first_kind"]["holds"]
+    for f in (0.97, 1.0, 1.03):
+        assert oracle(gen.scale_mu(sj, f))["second_kind"]
+
+
 def test_public_cases(public_cases):
     scenes = [afc_jax.parse_scene(c["scene"]) for c in public_cases]
     reps = afc_jax.analyse(scenes)
