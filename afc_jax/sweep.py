@@ -7,8 +7,8 @@ A spec holds a base scene (the note's format; objects need ``radius``) and the a
               {"name": "mu", "kind": "mu", "values": [0.5, 1.0]}],
      "samples": null, "seed": 0}
 
-``values`` is a list or ``{"start", "stop", "num"}`` (``numpy.linspace``, ``"endpoint"`` default false for
-angles, true otherwise). The grid is the Cartesian product of the axes; ``"samples": N`` draws N seeded
+``values`` is a list or ``{"start", "stop", "num"}`` (``numpy.linspace``; ``"endpoint"`` defaults to false
+for the periodic rim angles and azimuths, true otherwise). The grid is the Cartesian product of the axes; ``"samples": N`` draws N seeded
 random placements instead (each axis uniform over its range, or over its list for ``finger_object``).
 Placements are made on the device (``_placement.place``) and solved in chunks sized from a memory budget;
 each chunk is written to ``DIR/chunks/`` as it finishes, so a sweep that is interrupted resumes from the
@@ -44,7 +44,7 @@ def _axis_values(ax: dict, where: str) -> np.ndarray:
     if isinstance(vals, list) and vals:
         return np.asarray(vals, float)
     if isinstance(vals, dict) and {"start", "stop", "num"} <= set(vals):
-        endpoint = vals.get("endpoint", not ax["kind"].startswith("finger_a") and ax["kind"] != "finger_elevation")
+        endpoint = vals.get("endpoint", ax["kind"] not in ("finger_angle", "finger_azimuth"))  # periodic: no endpoint
         return np.linspace(float(vals["start"]), float(vals["stop"]), int(vals["num"]), endpoint=bool(endpoint))
     raise SpecError(f"{where}.values: must be a non-empty list or {{start, stop, num}}")
 
