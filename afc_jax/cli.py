@@ -97,7 +97,8 @@ def cmd_check(args) -> int:
 def cmd_sweep(args) -> int:
     import json as _json
 
-    from .sweep import SpecError, load_spec, placements, run_sweep
+    from .plot import draw_scene
+    from .sweep import SpecError, load_spec, placements, run_sweep, write_samples
 
     try:
         spec = _json.loads(open(args.spec).read())
@@ -119,6 +120,8 @@ def cmd_sweep(args) -> int:
     finally:
         if bar is not None:
             bar.close()
+    write_samples(spec, args.out, count=args.samples)
+    draw_scene(spec["scene"], f"{args.out}/scene.png", title="base scene of the sweep")
     if len(summary["shape"]) >= 2 and samples is None:
         from .plot import heatmap
 
@@ -142,6 +145,7 @@ def main(argv=None) -> int:
     p.add_argument("spec", metavar="SPEC.json")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (chunks, sweep.npz, sweep.json, heat maps)")
     p.add_argument("--memory-mb", type=float, default=1024, help="memory budget that sets the chunk size")
+    p.add_argument("--samples", type=int, default=1000, help="placements written to DIR/samples.jsonl")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     _enable_compilation_cache()

@@ -102,8 +102,7 @@ def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
 
 @functools.partial(jax.jit, static_argnames=("axes", "careful"))
 def _solve_chunk(base, radii, values, axes, careful=False):
-    batch = jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values)
-    res = analyse_batch_impl(batch, careful=careful)
+    res = analyse_batch_impl(_place_batch(base, radii, values, axes), careful=careful)
     undecided = ~(res.first_decided & res.second_decided)
     return dict(first_kind=res.first_per_object, first_kind_all=res.first_kind, second_kind=res.second_kind,
                 quality_first=res.quality_first, quality_second=res.quality_second, undecided=undecided)
@@ -120,6 +119,49 @@ def chunk_size(scene, memory_mb: float) -> int:
 
 def _spec_hash(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+@functools.partial(jax.jit, static_argnames="axes")
+def _place_batch(base, radii, values, axes):
+    return jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values)
+
+
+def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:
+    """Full scenes (the note's format) of the given placements, built with the same device code."""
+    placed = jax.device_get(_place_batch(base, radii, vals, static_axes))
+    out = []
+    for b in range(len(vals)):
+        s = scene.to_json()
+        for j, f in enumerate(s["fingers"]):
+            f.update(object=int(placed.finger_objects[b, j]), point=placed.finger_points[b, j].tolist(),
+                     normal=placed.finger_normals[b, j].tolist(), mu=float(placed.finger_mu[b, j]))
+        for t, c in enumerate(s["object_contacts"]):
+            c["mu"] = float(placed.contact_mu[b, t])
+        out.append(s)
+    return out
+
+
+def write_samples(spec: dict, out: str | Path, count: int = 1000, seed: int = 0) -> int:
+    """``out/samples.jsonl``: a seeded random sample of the sweep's placements as full scenes, each with
+    its grid index and verdicts, for re-checking a sweep with another tool. Returns the number written."""
+    scene, radii, axes, samples, _ = load_spec(spec)
+    values, shape = placements(axes, samples, int(spec.get("seed", 0)))
+    data = np.load(Path(out) / "sweep.npz")
+    pick = np.sort(np.random.default_rng(seed).choice(len(values), min(count, len(values)), replace=False))
+    base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
+    static_axes = tuple((kind, finger) for _, kind, finger, _ in axes)
+    scenes = _placed_scenes(scene, base, radii, static_axes, values[pick])
+    with open(Path(out) / "samples.jsonl", "w") as fh:
+        for flat, s in zip(pick, scenes):
+            idx = np.unravel_index(flat, shape)
+            rec = {"grid_index": [int(i) for i in idx], "scene": s,
+                   "first_kind": bool(data["first_kind_all"][idx]),
+                   "per_object": [bool(v) for v in data["first_kind"][idx]],
+                   "second_kind": bool(data["second_kind"][idx]),
+                   "quality_first": float(data["quality_first"][idx]),
+                   "quality_second": float(data["quality_second"][idx])}
+            fh.write(json.dumps(rec) + "\n")
+    return len(pick)
 
 
 def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, progress=None) -> dict:

@@ -96,6 +96,22 @@ def test_random_samples_and_cli(tmp_path, capsys):
     path.write_text(json.dumps(grid))
     assert main(["sweep", str(path), "--out", str(tmp_path / "grid"), "--quiet"]) == 0
     assert (tmp_path / "grid" / "heatmap_first.png").stat().st_size > 1000
+    assert (tmp_path / "grid" / "scene.png").stat().st_size > 1000
+    # samples.jsonl: full scenes with their verdicts, re-checked by the scene path and by HiGHS
+    recs = [json.loads(line) for line in (tmp_path / "grid" / "samples.jsonl").read_text().splitlines()]
+    assert len(recs) == min(1000, 24 * 23)
+    reps = afc_jax.analyse([afc_jax.parse_scene(r["scene"]) for r in recs])
+    for r, rep in zip(recs, reps):
+        assert (r["first_kind"], r["per_object"], r["second_kind"]) == \
+            (rep["first_kind"]["holds"], rep["first_kind"]["per_object"], rep["second_kind"]["holds"])
+    from highs_oracle import oracle
+
+    for r in recs[:: max(1, len(recs) // 20)]:
+        ref = oracle(r["scene"])
+        assert (ref["first_kind"], ref["second_kind"]) == (r["first_kind"], r["second_kind"])
+    data = np.load(tmp_path / "grid" / "sweep.npz")
+    i, j = recs[5]["grid_index"]
+    assert bool(data["second_kind"][i, j]) == recs[5]["second_kind"]
 
 
 @pytest.mark.parametrize("change,words", [
