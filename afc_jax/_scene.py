@@ -8,7 +8,7 @@ Validation is host-side and plain Python (it must name the field that is wrong);
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import equinox as eqx
@@ -44,7 +44,6 @@ class Scene:
     contact_mu: np.ndarray  # (r,)
     friction_edges: int = 8
     radii: np.ndarray | None = None  # (m,), optional, for drawing and builders
-    extra: dict = field(default_factory=dict, compare=False)
 
     @property
     def m(self) -> int:

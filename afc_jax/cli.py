@@ -64,7 +64,7 @@ def cmd_check(args) -> int:
     records, file_errors = [], []
     for path in args.files:
         try:
-            for rec in read_records(path):  # validated while earlier chunks are being solved
+            for rec in read_records(path):
                 records.append(rec)
                 if rec.scene is not None:
                     analyser.add(rec.scene)
@@ -98,29 +98,29 @@ def cmd_sweep(args) -> int:
     import json as _json
 
     from .plot import draw_scene
-    from .sweep import SpecError, load_spec, placements, run_sweep, write_samples
+    from .sweep import SpecError, count_placements, load_spec, run_sweep
 
     try:
         spec = _json.loads(open(args.spec).read())
-        _, _, axes, samples, seed = load_spec(spec)
+        _, _, axes, samples, _ = load_spec(spec)
     except (OSError, ValueError) as e:
         print(f"afc-jax sweep: {args.spec}: {e}", file=sys.stderr)
         return 2
-    total = len(placements(axes, samples, seed)[0])
+    total = count_placements(axes, samples)
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
         bar = tqdm(total=total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
     try:
-        summary = run_sweep(spec, args.out, memory_mb=args.memory_mb, progress=bar.update if bar else None)
+        summary = run_sweep(spec, args.out, memory_mb=args.memory_mb, samples_out=args.samples,
+                            progress=bar.update if bar else None)
     except SpecError as e:
         print(f"afc-jax sweep: {e}", file=sys.stderr)
         return 2
     finally:
         if bar is not None:
             bar.close()
-    write_samples(spec, args.out, count=args.samples)
     draw_scene(spec["scene"], f"{args.out}/scene.png", title="base scene of the sweep")
     if len(summary["shape"]) >= 2 and samples is None:
         from .plot import heatmap

@@ -7,24 +7,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
+import orjson  # about twice as fast as the standard library on scene files
+
 from ._scene import Scene, SceneError, parse_scene
-
-try:  # orjson parses scene files about twice as fast; the standard library is the fallback
-    import orjson
-
-    _loads = orjson.loads
-    _DecodeError = orjson.JSONDecodeError
-except ImportError:  # pragma: no cover
-    _loads = json.loads
-    _DecodeError = json.JSONDecodeError
 
 
 def dumps(obj) -> str:
     """Compact JSON for one output record."""
-    try:
-        return orjson.dumps(obj).decode()
-    except NameError:  # pragma: no cover
-        return json.dumps(obj, separators=(",", ":"))
+    return orjson.dumps(obj).decode()
 
 
 class FileError(OSError):
@@ -45,8 +35,8 @@ class Record:
 def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, lineno: int = 1) -> Record:
     try:
         if obj is None:
-            obj = _loads(text)
-    except _DecodeError:
+            obj = orjson.loads(text)
+    except orjson.JSONDecodeError:
         try:  # the standard library's message says where
             json.loads(text)
             msg = "cannot be parsed"

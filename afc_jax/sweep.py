@@ -141,31 +141,34 @@ def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:
     return out
 
 
-def write_samples(spec: dict, out: str | Path, count: int = 1000, seed: int = 0) -> int:
+def write_samples(out: Path, scene, base, radii, static_axes, values, shape, arrays, count: int,
+                  seed: int = 0) -> int:
     """``out/samples.jsonl``: a seeded random sample of the sweep's placements as full scenes, each with
     its grid index and verdicts, for re-checking a sweep with another tool. Returns the number written."""
-    scene, radii, axes, samples, _ = load_spec(spec)
-    values, shape = placements(axes, samples, int(spec.get("seed", 0)))
-    data = np.load(Path(out) / "sweep.npz")
     pick = np.sort(np.random.default_rng(seed).choice(len(values), min(count, len(values)), replace=False))
-    base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
-    static_axes = tuple((kind, finger) for _, kind, finger, _ in axes)
     scenes = _placed_scenes(scene, base, radii, static_axes, values[pick])
-    with open(Path(out) / "samples.jsonl", "w") as fh:
+    with open(out / "samples.jsonl", "w") as fh:
         for flat, s in zip(pick, scenes):
             idx = np.unravel_index(flat, shape)
             rec = {"grid_index": [int(i) for i in idx], "scene": s,
-                   "first_kind": bool(data["first_kind_all"][idx]),
-                   "per_object": [bool(v) for v in data["first_kind"][idx]],
-                   "second_kind": bool(data["second_kind"][idx]),
-                   "quality_first": float(data["quality_first"][idx]),
-                   "quality_second": float(data["quality_second"][idx])}
+                   "first_kind": bool(arrays["first_kind_all"][idx]),
+                   "per_object": [bool(v) for v in arrays["first_kind"][idx]],
+                   "second_kind": bool(arrays["second_kind"][idx]),
+                   "quality_first": float(arrays["quality_first"][idx]),
+                   "quality_second": float(arrays["quality_second"][idx])}
             fh.write(json.dumps(rec) + "\n")
     return len(pick)
 
 
-def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, progress=None) -> dict:
-    """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``."""
+def count_placements(axes, samples) -> int:
+    """Number of placements of a sweep, without making them."""
+    return samples if samples is not None else int(np.prod([len(a[3]) for a in axes]))
+
+
+def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_out: int = 1000,
+              progress=None) -> dict:
+    """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``.
+    ``samples_out`` placements (0 for none) are written to ``out/samples.jsonl`` as full scenes."""
     scene, radii, axes, samples, seed = load_spec(spec)
     out = Path(out)
     (out / "chunks").mkdir(parents=True, exist_ok=True)
@@ -209,6 +212,8 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, progress=
     arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}
     arrays.update({f"axis_{name}": vals for name, _, _, vals in axes})
     np.savez_compressed(out / "sweep.npz", **arrays)
+    if samples_out:
+        write_samples(out, scene, base, radii, static_axes, values, shape, arrays, samples_out)
     summary = {
         "spec": spec, "placements": P, "shape": list(shape), "chunk": size,
         "computed_now": computed, "resumed_from_disk": P - computed, "seconds_this_run": round(elapsed, 3),
