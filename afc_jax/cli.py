@@ -106,6 +106,18 @@ def cmd_sweep(args) -> int:
     except (OSError, ValueError) as e:
         print(f"afc-jax sweep: {args.spec}: {e}", file=sys.stderr)
         return 2
+    at = {}
+    for item in args.slice or []:
+        name, _, value = item.partition("=")
+        try:
+            at[name] = float(value)
+        except ValueError:
+            print(f"afc-jax sweep: --slice {item!r}: expected NAME=VALUE with a number", file=sys.stderr)
+            return 2
+        if name not in [a[0] for a in axes[2:]]:
+            print(f"afc-jax sweep: --slice {item!r}: {name!r} is not an axis after the first two of the spec",
+                  file=sys.stderr)
+            return 2
     total = count_placements(axes, samples)
     bar = None
     if not args.quiet and sys.stderr.isatty():
@@ -122,11 +134,13 @@ def cmd_sweep(args) -> int:
         if bar is not None:
             bar.close()
     draw_scene(spec["scene"], f"{args.out}/scene.png", title="base scene of the sweep")
-    if len(summary["shape"]) >= 2 and samples is None:
-        from .plot import heatmap
+    if samples is None:
+        from .plot import heatmap, marginals
 
-        for kind in ("first", "second"):
-            heatmap(f"{args.out}/sweep.npz", kind, f"{args.out}/heatmap_{kind}.png")
+        marginals(f"{args.out}/sweep.npz", f"{args.out}/marginals.png")
+        if len(summary["shape"]) >= 2:
+            for kind in ("first", "second"):
+                heatmap(f"{args.out}/sweep.npz", kind, f"{args.out}/heatmap_{kind}.png", at=at)
     print(_json.dumps({k: summary[k] for k in ("placements", "shape", "computed_now", "resumed_from_disk",
                                                   "seconds_this_run", "placements_per_s_this_run", "counts")}))
     return 0
@@ -146,6 +160,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (chunks, sweep.npz, sweep.json, heat maps)")
     p.add_argument("--memory-mb", type=float, default=1024, help="memory budget that sets the chunk size")
     p.add_argument("--samples", type=int, default=1000, help="placements written to DIR/samples.jsonl")
+    p.add_argument("--slice", action="append", metavar="NAME=VALUE",
+                   help="heat maps of a grid with more than two axes: fix axis NAME at the grid value nearest "
+                        "VALUE (repeatable); axes not fixed are reduced by the maximum (default)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     _enable_compilation_cache()

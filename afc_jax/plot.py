@@ -2,34 +2,102 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
 
-def heatmap(npz_path: str | Path, kind: str, out_png: str | Path) -> None:
+UNITS = {"finger_angle": "deg", "finger_azimuth": "deg", "finger_elevation": "deg", "object_position": "length",
+         "finger_object": "object index", "mu": ""}
+
+
+def _axes(data) -> list[dict]:
+    """Axis names and kinds of a sweep.npz, in grid order."""
+    if "axes_json" in data.files:
+        return json.loads(str(data["axes_json"]))
+    return [{"name": k[5:], "kind": "", "index": -1} for k in data.files if k.startswith("axis_")]
+
+
+def _label(ax: dict) -> str:
+    unit = UNITS.get(ax["kind"], "")
+    return f"{ax['name']} ({unit})" if unit else ax["name"]
+
+
+def reduce_grid(data, kind: str, at: dict | None = None):
+    """Q of one kind on the first two axes of a grid sweep. Other axes are fixed where ``at`` names them
+    (``{axis name: value}``, the nearest grid value: a slice) and reduced by the maximum otherwise (a
+    marginal: the best over the other axes). Returns (Q (n0, n1), axes, description of the reduction)."""
+    axes = _axes(data)
+    Q = data[f"quality_{kind}"]
+    if Q.ndim < 2:
+        raise ValueError("heatmap: needs a grid sweep with at least two axes")
+    at = at or {}
+    unknown = set(at) - {a["name"] for a in axes}
+    if unknown:
+        raise ValueError(f"heatmap: no axis named {sorted(unknown)}")
+    how = []
+    for k in range(Q.ndim - 1, 1, -1):
+        name = axes[k]["name"]
+        if name in at:
+            vals = data[f"axis_{name}"]
+            i = int(np.argmin(np.abs(vals - at[name])))
+            Q = np.take(Q, i, axis=k)
+            how.append(f"{name} = {vals[i]:g}")
+        else:
+            Q = Q.max(axis=k)
+            how.append(f"max over {name}")
+    return Q, axes, ", ".join(reversed(how))
+
+
+def heatmap(npz_path: str | Path, kind: str, out_png: str | Path, *, at: dict | None = None) -> None:
     """Quality of one kind ("first" or "second") over the first two axes of a grid sweep, with the AFC
-    boundary drawn. Axes beyond the first two are reduced by the maximum (the best value of the others)."""
+    boundary (Q = 0 against Q > 0) drawn in white. Axes beyond the first two are sliced or maximised, see
+    ``reduce_grid``; the title says which."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     data = np.load(npz_path)
-    names = [k[5:] for k in data.files if k.startswith("axis_")]
-    Q = data[f"quality_{kind}"]
-    if Q.ndim < 2:
-        raise ValueError("heatmap: needs a grid sweep with at least two axes")
-    Q = Q.reshape(Q.shape[:2] + (-1,)).max(axis=2)
-    x, y = data[f"axis_{names[0]}"], data[f"axis_{names[1]}"]
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    Q, axes, how = reduce_grid(data, kind, at)
+    x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
+    fig, ax = plt.subplots(figsize=(5.5, 4.7))
     im = ax.pcolormesh(x, y, Q.T, shading="nearest", cmap="viridis")
     if (Q > 0).any() and (Q == 0).any():
         ax.contour(x, y, (Q.T > 0).astype(float), levels=[0.5], colors="w", linewidths=1.0)
-    fig.colorbar(im, ax=ax, label=f"Q_{kind}")
-    ax.set_xlabel(f"{names[0]} (deg)" if "angle" in names[0] or names[0].startswith("a") else names[0])
-    ax.set_ylabel(f"{names[1]} (deg)" if "angle" in names[1] or names[1].startswith("a") else names[1])
-    ax.set_title(f"{kind} kind AFC: quality Q (white: boundary)")
+    fig.colorbar(im, ax=ax, label=f"Q_{kind}  (0: the {kind} kind does not hold)")
+    ax.set_xlabel(_label(axes[0]))
+    ax.set_ylabel(_label(axes[1]))
+    ax.set_title(f"{kind} kind of AFC: quality, white line = boundary" + (f"\n({how})" if how else ""),
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+
+
+def marginals(npz_path: str | Path, out_png: str | Path) -> None:
+    """For each axis of a grid sweep: the fraction of placements with each kind of AFC at each value of
+    that axis (all other axes free), one panel per axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = np.load(npz_path)
+    axes = _axes(data)
+    first, second = data["first_kind_all"], data["second_kind"]
+    fig, panels = plt.subplots(1, len(axes), figsize=(3.6 * len(axes), 3.2), squeeze=False)
+    for k, (ax, panel) in enumerate(zip(axes, panels[0])):
+        other = tuple(i for i in range(first.ndim) if i != k)
+        x = data[f"axis_{ax['name']}"]
+        panel.plot(x, first.mean(axis=other), "-", color="tab:blue", label="first kind")
+        panel.plot(x, second.mean(axis=other), "-", color="tab:orange", label="second kind")
+        panel.set_xlabel(_label(ax))
+        panel.set_ylim(bottom=0)
+        panel.grid(alpha=0.3)
+    panels[0][0].set_ylabel("fraction of placements with AFC")
+    panels[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     plt.close(fig)

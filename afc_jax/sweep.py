@@ -4,12 +4,16 @@ A spec holds a base scene (the note's format; objects need ``radius``) and the a
 
     {"scene": {...},
      "axes": [{"name": "a0", "kind": "finger_angle", "finger": 0, "values": {"start": 0, "stop": 360, "num": 72}},
+              {"name": "y2", "kind": "object_position", "object": 2, "direction": [0, 1], "values": [0.0, 0.1]},
               {"name": "mu", "kind": "mu", "values": [0.5, 1.0]}],
      "samples": null, "seed": 0}
 
 ``values`` is a list or ``{"start", "stop", "num"}`` (``numpy.linspace``; ``"endpoint"`` defaults to false
 for the periodic rim angles and azimuths, true otherwise). The grid is the Cartesian product of the axes; ``"samples": N`` draws N seeded
 random placements instead (each axis uniform over its range, or over its list for ``finger_object``).
+Axis kinds and what they move: see ``afc_jax._placement`` (``finger_angle``, ``finger_azimuth``,
+``finger_elevation``, ``finger_object`` take ``"finger"``; ``object_position`` takes ``"object"`` and
+``"direction"`` and moves the object's fingers and object contacts with it; ``mu`` sets every contact's mu).
 Placements are made on the device (``_placement.place``) and solved in chunks sized from a memory budget;
 each chunk is written to ``DIR/chunks/`` as it finishes, so a sweep that is interrupted resumes from the
 chunks already written when it is run again with the same spec and DIR.
@@ -50,7 +54,7 @@ def _axis_values(ax: dict, where: str) -> np.ndarray:
 
 
 def load_spec(spec: dict):
-    """Validate a spec; returns (scene, radii, axes [(name, kind, finger, values)], samples, seed)."""
+    """Validate a spec; returns (scene, radii, axes [(name, kind, index, values, direction)], samples, seed)."""
     try:
         scene = parse_scene(spec["scene"])
     except KeyError:
@@ -68,17 +72,31 @@ def load_spec(spec: dict):
         if (kind == "finger_angle") != (scene.dim == 2) and kind in ("finger_angle", "finger_azimuth",
                                                                      "finger_elevation"):
             raise SpecError(f"{where}.kind: {kind} does not apply to a {scene.dim}D scene")
-        finger = -1
-        if kind != "mu":
-            finger = ax.get("finger")
-            if not isinstance(finger, int) or not 0 <= finger < scene.n:
-                raise SpecError(f"{where}.finger: must be a finger index 0..{scene.n - 1}, got {finger!r}")
+        index, direction = -1, ()
+        if kind == "object_position":
+            index = ax.get("object")
+            if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < scene.m:
+                raise SpecError(f"{where}.object: must be an object index 0..{scene.m - 1}, got {index!r}")
+            d = ax.get("direction")
+            try:
+                d = np.asarray(d, float)
+            except (TypeError, ValueError):
+                d = np.zeros(0)
+            if d.shape != (scene.dim,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+                raise SpecError(f"{where}.direction: must be a non-zero finite {scene.dim}-vector, got {ax.get('direction')!r}")
+            direction = tuple(float(x) for x in d / np.linalg.norm(d))
+        elif kind != "mu":
+            index = ax.get("finger")
+            if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < scene.n:
+                raise SpecError(f"{where}.finger: must be a finger index 0..{scene.n - 1}, got {index!r}")
         vals = _axis_values(ax, where)
+        if not np.all(np.isfinite(vals)):
+            raise SpecError(f"{where}.values: must be finite numbers")
         if kind == "finger_object" and not np.all((vals == np.round(vals)) & (vals >= 0) & (vals < scene.m)):
             raise SpecError(f"{where}.values: object indices must be integers 0..{scene.m - 1}")
         if kind == "mu" and np.any(vals < 0):
             raise SpecError(f"{where}.values: mu must be >= 0")
-        axes.append((str(ax.get("name", f"{kind}{finger}")), kind, finger, vals))
+        axes.append((str(ax.get("name", f"{kind}{index}")), kind, index, vals, direction))
     if not axes:
         raise SpecError("axes: a sweep needs at least one axis")
     samples = spec.get("samples")
@@ -95,7 +113,7 @@ def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
         return np.stack([g.ravel() for g in grids], axis=1), shape
     rng = np.random.default_rng(seed)
     cols = []
-    for _, kind, _, vals in axes:
+    for _, kind, _, vals, _ in axes:
         cols.append(rng.choice(vals, samples) if kind == "finger_object" else rng.uniform(vals.min(), vals.max(), samples))
     return np.stack(cols, axis=1), (samples,)
 
@@ -132,11 +150,14 @@ def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:
     out = []
     for b in range(len(vals)):
         s = scene.to_json()
+        for i, o in enumerate(s["objects"]):
+            o["position"] = placed.positions[b, i].tolist()
         for j, f in enumerate(s["fingers"]):
             f.update(object=int(placed.finger_objects[b, j]), point=placed.finger_points[b, j].tolist(),
                      normal=placed.finger_normals[b, j].tolist(), mu=float(placed.finger_mu[b, j]))
         for t, c in enumerate(s["object_contacts"]):
-            c["mu"] = float(placed.contact_mu[b, t])
+            c.update(point=placed.contact_points[b, t].tolist(), normal=placed.contact_normals[b, t].tolist(),
+                     mu=float(placed.contact_mu[b, t]))
         out.append(s)
     return out
 
@@ -174,14 +195,17 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     digest = _spec_hash(spec)
     stamp = out / "spec.json"
-    if stamp.exists() and json.loads(stamp.read_text()).get("hash") != digest:
-        raise SpecError(f"{out}: holds chunks of a different spec; use another --out or remove it")
-    stamp.write_text(json.dumps({"hash": digest, "spec": spec}, indent=1))
     values, shape = placements(axes, samples, seed)
     P = len(values)
-    size = chunk_size(scene, memory_mb)
+    size = min(chunk_size(scene, memory_mb), P)
+    if stamp.exists():
+        old = json.loads(stamp.read_text())
+        if old.get("hash") != digest:
+            raise SpecError(f"{out}: holds chunks of a different spec; use another --out or remove it")
+        size = int(old.get("chunk", size))  # resume with the chunking the chunks on disk were written with
+    stamp.write_text(json.dumps({"hash": digest, "chunk": size, "spec": spec}, indent=1))
     base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
-    static_axes = tuple((kind, finger) for _, kind, finger, _ in axes)
+    static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
     t0 = time.perf_counter()
     computed = 0
     for k, start in enumerate(range(0, P, size)):
@@ -210,7 +234,8 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
     parts = [np.load(out / "chunks" / f"chunk_{k:06d}.npz") for k in range(-(-P // size))]
     arrays = {key: np.concatenate([p[key] for p in parts]) for key in RESULTS}
     arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}
-    arrays.update({f"axis_{name}": vals for name, _, _, vals in axes})
+    arrays.update({f"axis_{a[0]}": a[3] for a in axes})
+    arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
     np.savez_compressed(out / "sweep.npz", **arrays)
     if samples_out:
         write_samples(out, scene, base, radii, static_axes, values, shape, arrays, samples_out)

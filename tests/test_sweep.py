@@ -128,3 +128,78 @@ def test_spec_errors(tmp_path, change, words):
     change(spec)
     with pytest.raises(SpecError, match=words.replace("[", r"\[").replace("]", r"\]")):
         run_sweep(spec, tmp_path)
+
+
+def test_object_position_moves_fingers_and_contacts(tmp_path):
+    """Moving disc 1 of three up or down: its finger and both contacts follow; verdicts equal host-built scenes."""
+    def host(dy, a1):
+        s = gen.chain_of_discs([(0.0, 0.0), (2.0, dy), (4.0, 0.0)])
+        s["fingers"] = [gen.finger_on_disc(s, 0, 180.0), gen.finger_on_disc(s, 1, a1), gen.finger_on_disc(s, 2, 0.0)]
+        return s
+
+    spec = {"scene": host(0.0, 90.0), "axes": [
+        {"name": "dy", "kind": "object_position", "object": 1, "direction": [0, 2], "values": [-0.6, -0.2, 0.0, 0.3, 0.7]},
+        {"name": "a1", "kind": "finger_angle", "finger": 1, "values": {"start": 0, "stop": 360, "num": 24}}]}
+    run_sweep(spec, tmp_path, samples_out=20)
+    data = np.load(tmp_path / "sweep.npz")
+    grid = [(i, j) for i in range(5) for j in range(24)]
+    reps = afc_jax.analyse([afc_jax.parse_scene(host(data["axis_dy"][i], data["axis_a1"][j])) for i, j in grid])
+    for (i, j), r in zip(grid, reps):
+        assert bool(data["first_kind_all"][i, j]) == r["first_kind"]["holds"]
+        assert bool(data["second_kind"][i, j]) == r["second_kind"]["holds"]
+        assert data["quality_second"][i, j] == pytest.approx(r["second_kind"]["quality"], rel=1e-9, abs=1e-12)
+    assert len(set(data["first_kind_all"].any(axis=1))) == 2 or len(set(data["second_kind"].any(axis=1))) == 2
+    for line in open(tmp_path / "samples.jsonl"):  # samples carry the moved scene itself
+        rec = json.loads(line)
+        i, j = rec["grid_index"]
+        want = host(data["axis_dy"][i], data["axis_a1"][j])
+        np.testing.assert_allclose(rec["scene"]["objects"][1]["position"], want["objects"][1]["position"], atol=1e-12)
+        for c, w in zip(rec["scene"]["object_contacts"], want["object_contacts"]):
+            np.testing.assert_allclose(c["point"], w["point"], atol=1e-12)
+            np.testing.assert_allclose(c["normal"], w["normal"], atol=1e-12)
+        assert afc_jax.check(rec["scene"])["second_kind"]["holds"] == rec["second_kind"]
+
+
+@pytest.mark.parametrize("axis, words", [
+    ({"kind": "object_position", "object": 5, "direction": [1, 0], "values": [0.0]}, "axes[0].object"),
+    ({"kind": "object_position", "object": 0, "direction": [0, 0], "values": [0.0]}, "axes[0].direction"),
+    ({"kind": "object_position", "object": 0, "direction": [1, 0, 0], "values": [0.0]}, "axes[0].direction"),
+    ({"kind": "object_position", "object": 0, "direction": [1, 0], "values": [float("nan")]}, "axes[0].values"),
+])
+def test_object_position_spec_errors(axis, words):
+    from afc_jax.sweep import load_spec
+
+    with pytest.raises(SpecError, match=words.replace("[", r"\[").replace("]", r"\]")):
+        load_spec({"scene": gen.paper_case(2), "axes": [axis]})
+
+
+def test_resume_keeps_the_chunking_of_the_first_run(tmp_path):
+    """A resumed sweep with another memory budget still reads and completes the chunks written before."""
+    first = run_sweep(SPEC, tmp_path, memory_mb=1, samples_out=0)
+    before = dict(np.load(tmp_path / "sweep.npz"))
+    sorted((tmp_path / "chunks").glob("chunk_*.npz"))[-1].unlink()
+    again = run_sweep(SPEC, tmp_path, memory_mb=4096, samples_out=0)
+    assert again["chunk"] == first["chunk"] and 0 < again["computed_now"] < first["placements"]
+    after = np.load(tmp_path / "sweep.npz")
+    for key, v in before.items():
+        np.testing.assert_array_equal(after[key], v)
+
+
+def test_slices_and_marginals(tmp_path, capsys):
+    """A three-axis grid: heat maps of a slice equal the sliced arrays; marginals.png is written."""
+    from afc_jax.plot import reduce_grid
+
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(SPEC))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--slice", "mu=0.9"]) == 0
+    assert (out / "marginals.png").stat().st_size > 1000 and (out / "heatmap_second.png").stat().st_size > 1000
+    data = np.load(out / "sweep.npz")
+    Q, axes, how = reduce_grid(data, "first", {"mu": 0.9})
+    np.testing.assert_array_equal(Q, data["quality_first"][:, :, 1])
+    assert how == "mu = 1" and [a["kind"] for a in axes] == ["finger_angle", "finger_angle", "mu"]
+    Q, _, how = reduce_grid(data, "first")
+    np.testing.assert_array_equal(Q, data["quality_first"].max(axis=2))
+    assert how == "max over mu"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--slice", "a_left=3"]) == 2
+    assert "not an axis after the first two" in capsys.readouterr().err
