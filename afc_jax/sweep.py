@@ -181,6 +181,30 @@ def write_samples(out: Path, scene, base, radii, static_axes, values, shape, arr
     return len(pick)
 
 
+def _compute_chunk(base, radii, static_axes, values, start: int, size: int) -> dict:
+    """Results of placements ``values[start:start + size]`` (the last chunk is padded to ``size`` with its
+    first placement: one shape, one compilation). A chunk with an unfinished program is solved again with
+    the careful settings, which replace the unfinished placements' results."""
+    n = min(size, len(values) - start)
+    vals = np.zeros((size, values.shape[1]))
+    vals[:n] = values[start:start + n]
+    vals[n:] = values[start]
+    res = jax.device_get(_solve_chunk(base, radii, vals, static_axes))
+    if res["undecided"][:n].any():
+        again = jax.device_get(_solve_chunk(base, radii, vals, static_axes, careful=True))
+        use = res["undecided"] & ~again["undecided"]
+        res = {key: np.where(use.reshape(use.shape + (1,) * (v.ndim - 1)), again[key], v) for key, v in res.items()}
+    return {key: np.asarray(v)[:n] for key, v in res.items()}
+
+
+def recompute_chunk(spec: dict, k: int, size: int) -> dict:
+    """Chunk ``k`` of a sweep with chunks of ``size`` placements, computed afresh (to check files on disk)."""
+    scene, radii, axes, samples, seed = load_spec(spec)
+    values, _ = placements(axes, samples, seed)
+    base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
+    return _compute_chunk(base, radii, tuple((kind, i, d) for _, kind, i, _, d in axes), values, k * size, size)
+
+
 def count_placements(axes, samples) -> int:
     """Number of placements of a sweep, without making them."""
     return samples if samples is not None else int(np.prod([len(a[3]) for a in axes]))
@@ -215,17 +239,9 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
             if progress:
                 progress(n)
             continue
-        vals = np.zeros((size, len(axes)))
-        vals[:n] = values[start:start + n]
-        vals[n:] = values[start]  # pad the last chunk: same shape, one compilation
-        res = jax.device_get(_solve_chunk(base, radii, vals, static_axes))
-        if res["undecided"][:n].any():  # the careful settings for a chunk with an unfinished program
-            again = jax.device_get(_solve_chunk(base, radii, vals, static_axes, careful=True))
-            use = res["undecided"] & ~again["undecided"]
-            res = {key: np.where(use.reshape(use.shape + (1,) * (v.ndim - 1)), again[key], v)
-                   for key, v in res.items()}
+        res = _compute_chunk(base, radii, static_axes, values, start, size)
         tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, **{key: np.asarray(v)[:n] for key, v in res.items()})
+        np.savez(tmp, **res)
         os.replace(tmp, path)  # a chunk file exists only when complete
         computed += n
         if progress:

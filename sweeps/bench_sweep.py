@@ -1,10 +1,11 @@
-"""Sweep throughput against the per-scene HiGHS loop, in one run (a first version of the sweep benchmark).
+"""Sweep throughput and verdicts against the per-scene HiGHS loop, in one run.
 
     python sweeps/bench_sweep.py [--spec sweeps/specs/line3_three_fingers.json] [--baseline 300]
 
 Runs `afc-jax sweep` on the spec (fresh output folder, so nothing is resumed), then builds a seeded random
 subsample of the grid's placements as full scenes on the host and solves them one program at a time with
-tests/highs_oracle.py; prints placements/s for both, the ratio and the verdict agreement on the subsample.
+tests/highs_oracle.py (all programs of each placement); prints placements/s for both, the ratio and the
+verdict agreement on the subsample, also on its robust part (HiGHS verdict unchanged with mu x 0.97, x 1.03).
 Writes results/bench_sweep.json.
 """
 
@@ -48,7 +49,7 @@ def scene_at(spec, axis_values):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--spec", default=str(ROOT / "sweeps" / "specs" / "line3_three_fingers.json"))
-    ap.add_argument("--baseline", type=int, default=300)
+    ap.add_argument("--baseline", type=int, default=1000)
     ap.add_argument("--out", default=str(ROOT / "results" / "bench_sweep.json"))
     args = ap.parse_args()
     spec = json.loads(Path(args.spec).read_text())
@@ -65,8 +66,14 @@ def main():
     t0 = time.perf_counter()
     refs = [oracle(scene_at(spec, [a[i] for a, i in zip(axes, idx)]), all_values=True) for idx in picks]
     t_highs = time.perf_counter() - t0
-    agree = sum(bool(data["first_kind_all"][idx]) == r["first_kind"] and bool(data["second_kind"][idx]) == r["second_kind"]
-                for idx, r in zip(picks, refs))
+    ours = [(bool(data["first_kind_all"][idx]), bool(data["second_kind"][idx])) for idx in picks]
+    theirs = [(r["first_kind"], r["second_kind"]) for r in refs]
+    agree = sum(a == b for a, b in zip(ours, theirs))
+    robust = []  # placements whose HiGHS verdicts survive mu x 0.97 and x 1.03
+    for idx, ref in zip(picks, theirs):
+        s = scene_at(spec, [a[i] for a, i in zip(axes, idx)])
+        robust.append(all((r["first_kind"], r["second_kind"]) == ref for r in (oracle(s, 0.97), oracle(s, 1.03))))
+    agree_robust = sum(a == b for a, b, ok in zip(ours, theirs, robust) if ok)
     P = summary["placements"]
     result = {"machine": machine(), "spec": str(Path(args.spec).relative_to(ROOT)), "placements": P,
               "afc_jax_sweep_wall_s": round(wall, 2), "afc_jax_placements_per_s_wall": round(P / wall, 1),
@@ -74,6 +81,7 @@ def main():
               "highs_loop_placements": len(picks), "highs_loop_placements_per_s": round(len(picks) / t_highs, 2),
               "ratio_wall": round(P / wall / (len(picks) / t_highs), 1),
               "verdict_agreement_on_subsample": f"{agree}/{len(picks)}",
+              "robust_subsample": sum(robust), "verdict_agreement_on_robust_subsample": f"{agree_robust}/{sum(robust)}",
               "first_kind_fraction": round(float(data["first_kind_all"].mean()), 4),
               "second_kind_fraction": round(float(data["second_kind"].mean()), 4),
               "command": "afc-jax sweep SPEC --out DIR --quiet (whole process: import, compile, solve, write)"}
