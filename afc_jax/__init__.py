@@ -27,6 +27,7 @@ from ._contacts import cone_edges, point_jacobian, tangent_basis  # noqa: E402
 from ._grasp import (  # noqa: E402
     GraspMatrices, build_A, build_DB, build_DCB, build_DG, build_DO, build_MB, build_V, grasp_matrices, mass_centre)
 from ._lp import INFEASIBLE, MAX_ITER, NUMERICAL, OPTIMAL, LPResult, solve_lp  # noqa: E402
+from ._quality import Quality, lp_values, quality, quality_and_grad  # noqa: E402
 from ._scene import Scene, SceneBatch, SceneError, bucket_size, group, pack, parse_scene  # noqa: E402
 from .analysis import analyse, check, necessary_conditions  # noqa: E402
 from .io import load_scenes, read_records  # noqa: E402
@@ -38,5 +39,6 @@ __all__ = [
     "GraspMatrices", "build_A", "build_DB", "build_DCB", "build_DG", "build_DO", "build_MB", "build_V",
     "grasp_matrices", "mass_centre", "INFEASIBLE", "MAX_ITER", "NUMERICAL", "OPTIMAL", "LPResult", "solve_lp",
     "Scene", "SceneBatch", "SceneError", "bucket_size", "group", "pack", "parse_scene", "analyse", "check",
-    "necessary_conditions", "load_scenes", "read_records", "__version__",
+    "necessary_conditions", "load_scenes", "read_records", "Quality", "lp_values", "quality", "quality_and_grad",
+    "__version__",
 ]

@@ -157,7 +157,7 @@ def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, to
     ok = status == OPTIMAL
     value = jnp.where(ok, jnp.sum(lam, axis=1), jnp.inf)
     lam = jnp.where(ok[:, None], lam, 0.0)
-    return status, value, lam, it
+    return status, value, lam, it, basis.T
 
 
 def auto_chunk(R: int, N: int) -> int:
@@ -170,13 +170,14 @@ def auto_chunk(R: int, N: int) -> int:
 
 
 def lp_solve(G, t, *, chunk: int | None = None, max_iter: int | None = None, bland_after: int | None = None,
-             tol: dict | None = None, careful: bool = False):
+             tol: dict | None = None, careful: bool = False, return_basis: bool = False):
     """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R).
 
     Runs chunks of ``chunk`` programs one after another (``lax.map``), each with its own simplex loop,
     so a slow program holds back only its chunk. ``careful`` is the fallback for programs that ended
     ``MAX_ITER`` or ``NUMERICAL``: Bland's rule from the first pivot, a 4x longer cap and a 100x stricter
-    pivot tolerance. Returns (status, value, lam, iterations).
+    pivot tolerance. Returns (status, value, lam, iterations), and with ``return_basis`` also the final
+    basis (P, R): the column basic in each row, -1 where an artificial variable is (a redundant row).
     """
     P, R, N = G.shape
     tol = {**default_tolerances(G.dtype), **(tol or {})}
@@ -199,7 +200,8 @@ def lp_solve(G, t, *, chunk: int | None = None, max_iter: int | None = None, bla
     else:
         out = jax.lax.map(lambda xs: solve(*xs), (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R)))
         out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
-    return tuple(o[:P] for o in out)
+    out = tuple(o[:P] for o in out)
+    return out if return_basis else out[:4]
 
 
 @functools.partial(jax.jit, static_argnames=("chunk", "max_iter", "bland_after", "tol_items"))

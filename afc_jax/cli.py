@@ -1,4 +1,4 @@
-"""Command line: ``afc-jax check FILE...``.
+"""Command line: ``afc-jax check FILE...``, ``afc-jax sweep SPEC``, ``afc-jax optimise SCENE``.
 
 Exit status: 0 when every scene was answered, 1 when any scene had an error, 2 for a usage error or a
 file that cannot be read (the other files are still answered).
@@ -146,6 +146,49 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_optimise(args) -> int:
+    import json as _json
+    from pathlib import Path
+
+    from ._scene import SceneError
+    from .optimise import optimise
+    from .plot import convergence, draw_scene
+
+    try:
+        scene = _json.loads(Path(args.scene).read_text())
+        if not isinstance(scene, dict):
+            raise ValueError("expected one scene (a JSON object)")
+    except (OSError, ValueError) as e:
+        print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
+        return 2
+    try:
+        out = optimise(scene, args.fingers, args.kind, starts=args.starts, steps=args.steps, seed=args.seed,
+                       lr=args.lr, mu=args.mu)
+    except SceneError as e:
+        print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
+        return 2
+    except ValueError as e:
+        print(f"afc-jax optimise: {e}", file=sys.stderr)
+        return 2
+    d = Path(args.out)
+    d.mkdir(parents=True, exist_ok=True)
+    best = out.pop("best")
+    out["scene"] = str(args.scene)
+    (d / "result.json").write_text(_json.dumps(out, indent=1) + "\n")
+    convergence(out, d / "convergence.png")
+    if best is None:
+        (d / "best.json").unlink(missing_ok=True)
+        print(f"afc-jax optimise: no placement of {args.fingers} finger(s) with the {args.kind} kind of AFC was "
+              f"found in {args.starts} starts x {args.steps} steps; see {d / 'result.json'}", file=sys.stderr)
+        return 1
+    (d / "best.json").write_text(_json.dumps(best, indent=1) + "\n")
+    draw_scene(best, d / "grasp.png", title=f"best of {args.starts} starts: {args.kind} kind, "
+               f"Q = {out['best_quality']:.3g}")
+    print(_json.dumps({k: out[k] for k in ("kind", "fingers", "starts", "successes", "success_rate", "best_quality",
+                                            "best_first_kind", "best_second_kind", "search_s", "total_s")}))
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="afc-jax", description="Active force closure of multiple objects "
                                      "(Harada & Kaneko 2002), batched in JAX.")
@@ -164,12 +207,24 @@ def main(argv=None) -> int:
                    help="heat maps of a grid with more than two axes: fix axis NAME at the grid value nearest "
                         "VALUE (repeatable); axes not fixed are reduced by the maximum (default)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p = sub.add_parser("optimise", help="search finger placements that maximise the AFC quality of one kind")
+    p.add_argument("scene", metavar="SCENE.json", help="objects with radius and object contacts; its fingers are ignored")
+    p.add_argument("--fingers", type=int, required=True, help="number of fingers to place")
+    p.add_argument("--kind", choices=("first", "second"), default="second")
+    p.add_argument("--out", required=True, metavar="DIR", help="writes best.json, result.json, convergence.png, grasp.png")
+    p.add_argument("--starts", type=int, default=128, help="random starts, optimised together in one batch")
+    p.add_argument("--steps", type=int, default=300, help="Adam steps on the smoothed quality")
+    p.add_argument("--lr", type=float, default=0.05)
+    p.add_argument("--mu", type=float, default=None, help="fingers' mu (default: the scene's fingers' or contacts' mean)")
+    p.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     _enable_compilation_cache()
     if args.command == "check":
         return cmd_check(args)
     if args.command == "sweep":
         return cmd_sweep(args)
+    if args.command == "optimise":
+        return cmd_optimise(args)
     return 2  # pragma: no cover
 
 

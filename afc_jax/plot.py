@@ -103,6 +103,37 @@ def marginals(npz_path: str | Path, out_png: str | Path) -> None:
     plt.close(fig)
 
 
+def convergence(result: dict, out_png: str | Path) -> None:
+    """Convergence of ``afc-jax optimise``: the best smoothed Q over the starts at every step, and at every
+    snapshot the best exact Q and the fraction of starts whose placement has the kind exactly."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4))
+    sm = result["smoothed_Q_best_per_step"]
+    a.semilogy(range(1, len(sm) + 1), sm, color="0.5", label="best smoothed Q_tau")
+    conv = result["convergence"]
+    steps = [c["step"] for c in conv]
+    best = [c["best_Q"] for c in conv]
+    if any(v > 0 for v in best):
+        a.semilogy(steps, [v if v > 0 else float("nan") for v in best], "o-", ms=3, label="best exact Q")
+    a.set_xlabel("step")
+    a.set_ylabel("quality")
+    a.legend(fontsize=8)
+    a.grid(alpha=0.3)
+    b.plot(steps, [c["success_rate"] for c in conv], "o-", ms=3)
+    b.set_xlabel("step")
+    b.set_ylabel(f"starts with the {result['kind']} kind")
+    b.set_ylim(0, 1)
+    b.grid(alpha=0.3)
+    fig.suptitle(f"{result['fingers']} fingers, {result['kind']} kind, {result['starts']} starts", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    plt.close(fig)
+
+
 def draw_scene(scene: dict, out_png: str | Path, *, title: str = "") -> None:
     """Draw a scene in the note's format: objects (discs; spheres seen from +z), contact points, the
     friction-cone edges of every contact (2D exact edges; 3D: the cone's outline in the xy-plane) and the

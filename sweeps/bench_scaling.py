@@ -48,12 +48,20 @@ def timed(spec, samples_out=0):
 
 
 def highs(recs):
+    """Seconds per placement of the HiGHS loop, and agreement "all / robust" (robust: HiGHS verdicts
+    unchanged with mu x 0.97 and x 1.03; the robustness re-solves are not timed)."""
     t0 = time.perf_counter()
-    agree = 0
-    for r in recs:
-        ref = oracle(r["scene"], all_values=True)
-        agree += (ref["first_kind"], ref["second_kind"]) == (r["first_kind"], r["second_kind"])
-    return (time.perf_counter() - t0) / len(recs), agree
+    refs = [oracle(r["scene"], all_values=True) for r in recs]
+    per = (time.perf_counter() - t0) / len(recs)
+    agree = robust = agree_robust = 0
+    for r, ref in zip(recs, refs):
+        v = (ref["first_kind"], ref["second_kind"])
+        same = v == (r["first_kind"], r["second_kind"])
+        ok = all((o["first_kind"], o["second_kind"]) == v for o in (oracle(r["scene"], 0.97), oracle(r["scene"], 1.03)))
+        agree += same
+        robust += ok
+        agree_robust += same and ok
+    return per, f"{agree}/{len(recs)} all, {agree_robust}/{robust} robust"
 
 
 def main():
@@ -71,7 +79,7 @@ def main():
                        "cold_s": round(cold, 3), "warm_s": round(warm, 3),
                        "us_per_placement_warm": round(1e6 * warm / args.per_m, 2),
                        "highs_us_per_placement": round(1e6 * t_h, 1), "ratio_warm": round(t_h * args.per_m / warm, 1),
-                       "agreement": f"{agree}/{len(recs)}", "chunk": summary["chunk"],
+                       "agreement_with_highs": agree, "chunk": summary["chunk"],
                        "first_kind_fraction": round(summary["counts"]["first_kind"] / args.per_m, 4),
                        "second_kind_fraction": round(summary["counts"]["second_kind"] / args.per_m, 4)})
         print(rows_m[-1], flush=True)
@@ -96,7 +104,7 @@ def main():
     md = ["| m | fingers | LPs per placement | afc-jax us/placement (warm) | HiGHS us/placement | ratio | agree |",
           "|---|---|---|---|---|---|---|"]
     md += [f"| {r['m']} | {r['fingers']} | {r['programs_per_placement']} | {r['us_per_placement_warm']} | "
-           f"{r['highs_us_per_placement']} | {r['ratio_warm']}x | {r['agreement']} |" for r in rows_m]
+           f"{r['highs_us_per_placement']} | {r['ratio_warm']}x | {r['agreement_with_highs']} |" for r in rows_m]
     md += ["", "| placements (m = 3, 5 fingers) | chunk | cold s | warm s | us/placement | ratio vs HiGHS |",
            "|---|---|---|---|---|---|"]
     md += [f"| {r['placements']:,} | {r['chunk']} | {r['cold_s']} | {r['warm_s'] if r['warm_s'] is not None else '-'} | "
