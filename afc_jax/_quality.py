@@ -98,8 +98,10 @@ def _program_values(batch: SceneBatch, tau):
         M = M1 - 1
         rows = jnp.arange(R)
         target = jnp.where(jnp.arange(M1)[:, None] < M, rows[None, :] < q, rows[None, :] < q * M)  # (M+1, R)
-        slack = jnp.asarray(tau, G.dtype) * target[:, :, None] * jnp.eye(R, dtype=G.dtype)  # (M+1, R, R)
-        slack = jnp.broadcast_to(slack[None, :, None], (B, M1, nd, R, R)).reshape(-1, R, R)
+        tau_b = jnp.broadcast_to(jnp.asarray(tau, G.dtype), (B,))  # one tau for all, or one per scene
+        slack = target[:, :, None] * jnp.eye(R, dtype=G.dtype)  # (M+1, R, R)
+        slack = tau_b[:, None, None, None, None] * slack[None, :, None]
+        slack = jnp.broadcast_to(slack, (B, M1, nd, R, R)).reshape(-1, R, R)
         Gb = jnp.concatenate([Gb, slack, -slack], axis=2)
     z, ok = lp_values(Gb, t.reshape(-1, R))
     return z.reshape(B, M1, nd), ok.reshape(B, M1, nd)
@@ -109,6 +111,7 @@ def quality(batch: SceneBatch, tau: float | Float[Array, ""] | None = None,
             softness: float | Float[Array, ""] | None = None) -> Quality:
     """Q_first (per object and overall) and Q_second of every scene of ``batch``, differentiable.
 
+    ``tau`` and ``softness`` are scalars or one value per scene (shape (B,)).
     ``tau=None``: the exact quality (derivatives exact where the optimal bases are unique; 0 where the kind
     fails). ``tau > 0``: the smoothed quality of the module docstring, with the maximum over programs
     replaced by a soft maximum of log z_tau of temperature ``softness`` (default ``tau``; dimensionless, so
@@ -128,13 +131,15 @@ def quality(batch: SceneBatch, tau: float | Float[Array, ""] | None = None,
         Q1 = jnp.where(mask, Q[:, :M], 0.0)
         first = jnp.min(jnp.where(mask, Q[:, :M], jnp.inf), axis=1)
         return Quality(Q1, first, Q[:, M])
-    s = jnp.asarray(tau if softness is None else softness, z.dtype)
+    B = z.shape[0]
+    s = jnp.broadcast_to(jnp.asarray(tau if softness is None else softness, z.dtype), (B,))
     tiny = jnp.finfo(z.dtype).tiny
     logz = jnp.log(jnp.maximum(jnp.where(ok, z, 1.0 / tiny), tiny))  # an unfinished relaxed program (none seen) is hopeless
     logz1 = jnp.where(mask[:, :, None], logz[:, :M], -jnp.inf)
 
     def log_softmax(x, axes):
-        return s * jax.nn.logsumexp(x / s, axis=axes)
+        r = jax.nn.logsumexp(x / s.reshape((B,) + (1,) * (x.ndim - 1)), axis=axes)
+        return s.reshape((B,) + (1,) * (r.ndim - 1)) * r
 
     per = jnp.where(mask, jnp.exp(-log_softmax(jnp.where(mask[:, :, None], logz[:, :M], 0.0), 2)), 0.0)
     first = jnp.exp(-log_softmax(logz1, (1, 2)))

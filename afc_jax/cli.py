@@ -168,7 +168,7 @@ def cmd_optimise(args) -> int:
         print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
         return 2
     except ValueError as e:
-        print(f"afc-jax optimise: {e}", file=sys.stderr)
+        print(f"afc-jax {e}", file=sys.stderr)  # the message starts with "optimise: "
         return 2
     d = Path(args.out)
     d.mkdir(parents=True, exist_ok=True)

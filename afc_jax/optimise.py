@@ -1,13 +1,16 @@
 """Grasp search: finger placements on the objects' rims (discs) or surfaces (spheres) that maximise the
 AFC quality of one kind, from many random starts in one jitted computation (``afc-jax optimise``).
 
-Each start draws which object every finger touches (uniformly; kept fixed) and its direction from the
-object's centre; the directions (unconstrained vectors, normalised to unit length) are moved by Adam on
+Each start takes one assignment of fingers to objects (the distinct assignments in turn, see
+``assignments``; kept fixed) and start directions of the fingers from their objects' centres: random, or in a quarter of the starts
+(``structured``) opposite one of the object's contacts (see ``initial_directions``); the directions (unconstrained vectors, normalised to unit length) are moved by Adam on
 
     loss = -log Q_tau(kind)  +  w_collision * sum (penetration of a finger point into another object)^2,
 
 with the smoothed quality of ``afc_jax.quality``; tau and the soft maximum's softness are annealed
-geometrically (``tau0`` -> ``tau1``, ``soft0`` -> ``soft1``).
+geometrically (``tau0`` -> ``tau1``, ``soft0`` -> ``soft1``). Half the starts explore with these settings,
+the other half refine (steps 5x smaller, tau 30x and softness 5x smaller), which keeps narrow AFC regions
+(such as the +-1 degree one of four discs in a line held by two end fingers) from being stepped over.
 After the last step every start's placement is checked exactly (``analyse_batch``, with the careful
 re-run): a start succeeds when the chosen kind holds exactly and no finger is inside another object (at a
 distance below ``(1 + clearance) r`` from its centre). The best success (largest exact Q) is reported.
@@ -16,6 +19,7 @@ distance below ``(1 + clearance) r`` from its centre). The best success (largest
 from __future__ import annotations
 
 import functools
+import itertools
 import time
 
 import jax
@@ -31,6 +35,9 @@ from ._scene import SceneBatch, SceneError, pack, parse_scene
 def _template(scene: dict, fingers: int, mu: float | None):
     """The scene with ``fingers`` placeholder fingers (its own fingers dropped); returns (Scene, mu used)."""
     s = dict(scene)
+    parse_scene({**s, "fingers": []})  # the objects and contacts first: their errors name their own fields
+    if mu is not None and not (np.isfinite(mu) and mu >= 0):
+        raise ValueError(f"optimise: mu must be a finite number >= 0, got {mu!r}")
     if mu is None:
         mus = [f["mu"] for f in scene.get("fingers", [])] or [c["mu"] for c in scene.get("object_contacts", [])]
         mu = float(np.mean(mus)) if mus else 1.0
@@ -42,6 +49,37 @@ def _template(scene: dict, fingers: int, mu: float | None):
     if parsed.radii is None:
         raise SceneError("objects[*].radius", "is needed to place fingers on the objects")
     return parsed, mu
+
+
+def assignments(m: int, fingers: int, starts: int, rng) -> np.ndarray:
+    """Which object each finger touches, per start (starts, fingers): the distinct assignments up to
+    relabelling the fingers (multisets of objects) taken in turn, so that every one gets about the same
+    number of starts; a random choice of them when there are more multisets than starts."""
+    combos = list(itertools.islice(itertools.combinations_with_replacement(range(m), fingers), 4 * starts + 1))
+    if len(combos) > starts:
+        return rng.integers(0, m, size=(starts, fingers))
+    return np.array([combos[k % len(combos)] for k in range(starts)])
+
+
+def initial_directions(template, objs: np.ndarray, structured: float, rng) -> np.ndarray:
+    """Start directions (starts, fingers, d): random unit vectors, except that in a fraction ``structured``
+    of the starts each finger starts (with 2 degrees of noise) opposite one of its object's contacts, i.e.
+    pushing along a contact normal through the centre, where chains of objects are held best."""
+    starts, fingers = objs.shape
+    d = template.dim
+    u = rng.normal(size=(starts, fingers, d))
+    away = {i: [] for i in range(template.m)}
+    for (a, b), p in zip(template.contact_objects, template.contact_points):
+        for o in (int(a), int(b)):
+            v = np.asarray(template.positions[o]) - np.asarray(p)
+            if np.linalg.norm(v) > 0:
+                away[o].append(v / np.linalg.norm(v))
+    for k in np.flatnonzero(rng.random(starts) < structured):
+        for f in range(fingers):
+            cands = away[int(objs[k, f])]
+            if cands:
+                u[k, f] = cands[rng.integers(len(cands))] + np.radians(2.0) * rng.normal(size=d)
+    return u / np.linalg.norm(u, axis=-1, keepdims=True)
 
 
 def place_fingers(base: SceneBatch, radii, objs, u_raw) -> SceneBatch:
@@ -65,8 +103,9 @@ def _penetration(base, radii, objs, points, clearance):
 
 @functools.partial(jax.jit, static_argnames=("kind", "steps", "every"))
 def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, kind, steps, every):
-    """All starts at once: (final directions (B, F, d), smoothed Q per step (steps, B), snapshots)."""
-    opt = optax.adam(lr)
+    """All starts at once: (final directions (B, F, d), smoothed Q per step (steps, B), snapshots).
+    ``taus``, ``softs``: (steps, B) schedules; ``lr``: (B,) step sizes (per start)."""
+    opt = optax.chain(optax.scale_by_adam(), optax.scale_by_learning_rate(1.0))
     place = jax.vmap(place_fingers, in_axes=(None, None, 0, 0))
 
     def loss(u, tau, soft):
@@ -82,7 +121,7 @@ def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, k
         (_, Q), g = jax.value_and_grad(loss, has_aux=True)(u, *ts)
         g = jnp.where(jnp.isfinite(g), g, 0.0)
         upd, state = opt.update(g, state, u)
-        u = optax.apply_updates(u, upd)
+        u = optax.apply_updates(u, upd * lr[:, None, None])
         u = u / jnp.linalg.norm(u, axis=-1, keepdims=True)  # stay on the unit sphere: steps keep their size
         return (u, state), (Q, u)
 
@@ -100,7 +139,7 @@ def _exact(base, radii, objs, u, clearance, careful=False):
 
 def optimise(scene: dict, fingers: int, kind: str = "second", *, starts: int = 128, steps: int = 300,
              seed: int = 0, lr: float = 0.05, tau0: float = 0.03, tau1: float = 1e-4, soft0: float = 0.5,
-             soft1: float = 0.02, mu: float | None = None,
+             soft1: float = 0.02, structured: float = 0.25, mu: float | None = None,
              clearance: float = 0.05, w_collision: float = 100.0, every: int = 10) -> dict:
     """Search ``fingers`` finger placements maximising Q of ``kind`` ("first" or "second").
 
@@ -116,14 +155,19 @@ def optimise(scene: dict, fingers: int, kind: str = "second", *, starts: int = 1
     base = jax.tree_util.tree_map(lambda x: x[0], pack([template]))
     radii = jnp.asarray(template.radii)
     rng = np.random.default_rng(seed)
-    objs = jnp.asarray(rng.integers(0, template.m, size=(starts, fingers)), jnp.int32)
-    u0 = rng.normal(size=(starts, fingers, template.dim))
-    u0 = jnp.asarray(u0 / np.linalg.norm(u0, axis=-1, keepdims=True))
-    taus = jnp.asarray(np.geomspace(tau0, tau1, steps))
-    softs = jnp.asarray(np.geomspace(soft0, soft1, steps))
+    objs = jnp.asarray(assignments(template.m, fingers, starts, rng), jnp.int32)
+    u0 = jnp.asarray(initial_directions(template, np.asarray(objs), structured, rng))
+    # two groups of starts in the same computation: "explore" (the given schedule) and "refine" (steps 5x
+    # smaller, tau 30x and softness 5x smaller from the start), which holds narrow AFC regions
+    refine = np.arange(starts) % 2 == 1
+    lrs = jnp.asarray(np.where(refine, lr / 5, lr))
+    taus = jnp.asarray(np.where(refine, np.geomspace(tau0 / 30, tau1 / 10, steps)[:, None],
+                                np.geomspace(tau0, tau1, steps)[:, None]))
+    softs = jnp.asarray(np.where(refine, np.geomspace(soft0 / 5, soft1 / 2, steps)[:, None],
+                                 np.geomspace(soft0, soft1, steps)[:, None]))
     every = max(1, min(every, steps))
     t0 = time.perf_counter()
-    u, Qs, snaps = _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, kind=kind, steps=steps,
+    u, Qs, snaps = _search(base, radii, objs, u0, taus, softs, lrs, clearance, w_collision, kind=kind, steps=steps,
                            every=every)
     u = jax.block_until_ready(u)
     search_s = time.perf_counter() - t0

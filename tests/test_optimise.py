@@ -84,3 +84,10 @@ def test_readme_quality_loss_example_improves_the_grasp():
     before = float(afc_jax.quality(ns["grasp"](ns["start"])).second[0])
     after = float(afc_jax.quality(ns["grasp"](ns["angles"])).second[0])
     assert after > 1.5 * before > 0
+
+
+def test_bad_mu_option(tmp_path, capsys):
+    path = tmp_path / "two.json"
+    path.write_text(json.dumps(gen.line_of_discs(2)))
+    assert main(["optimise", str(path), "--fingers", "3", "--out", str(tmp_path / "o"), "--mu", "-2"]) == 2
+    assert "mu must be" in capsys.readouterr().err
