@@ -126,8 +126,8 @@ def cmd_sweep(args) -> int:
         bar = tqdm(total=total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
     try:
         summary = run_sweep(spec, args.out, memory_mb=args.memory_mb, samples_out=args.samples,
-                            progress=bar.update if bar else None)
-    except SpecError as e:
+                            progress=bar.update if bar else None, scheduler=args.scheduler)
+    except (SpecError, RuntimeError, OSError) as e:
         print(f"afc-jax sweep: {e}", file=sys.stderr)
         return 2
     finally:
@@ -206,6 +206,8 @@ def main(argv=None) -> int:
     p.add_argument("--slice", action="append", metavar="NAME=VALUE",
                    help="heat maps of a grid with more than two axes: fix axis NAME at the grid value nearest "
                         "VALUE (repeatable); axes not fixed are reduced by the maximum (default)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="run the chunks on a Dask distributed cluster (e.g. tcp://host:8786); DIR must be shared")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = sub.add_parser("optimise", help="search finger placements that maximise the AFC quality of one kind")
     p.add_argument("scene", metavar="SCENE.json", help="objects with radius and object contacts; its fingers are ignored")

@@ -118,12 +118,24 @@ def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
     return np.stack(cols, axis=1), (samples,)
 
 
-@functools.partial(jax.jit, static_argnames=("axes", "careful"))
-def _solve_chunk(base, radii, values, axes, careful=False):
-    res = analyse_batch_impl(_place_batch(base, radii, values, axes), careful=careful)
+def _solve_chunk_impl(base, radii, values, axes, careful=False):
+    res = analyse_batch_impl(jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values),
+                             careful=careful)
     undecided = ~(res.first_decided & res.second_decided)
     return dict(first_kind=res.first_per_object, first_kind_all=res.first_kind, second_kind=res.second_kind,
                 quality_first=res.quality_first, quality_second=res.quality_second, undecided=undecided)
+
+
+_solve_chunk = jax.jit(_solve_chunk_impl, static_argnames=("axes", "careful"))
+
+
+def _solve(base, radii, vals, axes, careful=False):
+    """One chunk on one device, or split over all local devices when there are several."""
+    if len(jax.local_devices()) > 1:
+        from .distributed import solve_sharded
+
+        return solve_sharded(base, radii, vals, axes, careful)
+    return _solve_chunk(base, radii, vals, axes, careful=careful)
 
 
 def chunk_size(scene, memory_mb: float) -> int:
@@ -189,9 +201,9 @@ def _compute_chunk(base, radii, static_axes, values, start: int, size: int) -> d
     vals = np.zeros((size, values.shape[1]))
     vals[:n] = values[start:start + n]
     vals[n:] = values[start]
-    res = jax.device_get(_solve_chunk(base, radii, vals, static_axes))
+    res = jax.device_get(_solve(base, radii, vals, static_axes))
     if res["undecided"][:n].any():
-        again = jax.device_get(_solve_chunk(base, radii, vals, static_axes, careful=True))
+        again = jax.device_get(_solve(base, radii, vals, static_axes, careful=True))
         use = res["undecided"] & ~again["undecided"]
         res = {key: np.where(use.reshape(use.shape + (1,) * (v.ndim - 1)), again[key], v) for key, v in res.items()}
     return {key: np.asarray(v)[:n] for key, v in res.items()}
@@ -211,9 +223,11 @@ def count_placements(axes, samples) -> int:
 
 
 def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_out: int = 1000,
-              progress=None) -> dict:
+              progress=None, scheduler=None) -> dict:
     """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``.
-    ``samples_out`` placements (0 for none) are written to ``out/samples.jsonl`` as full scenes."""
+    ``samples_out`` placements (0 for none) are written to ``out/samples.jsonl`` as full scenes.
+    ``scheduler``: a Dask scheduler address (or ``distributed.Client``): the missing chunks run as tasks on
+    its workers, which must see ``out`` at the same path (see ``afc_jax.distributed``)."""
     scene, radii, axes, samples, seed = load_spec(spec)
     out = Path(out)
     (out / "chunks").mkdir(parents=True, exist_ok=True)
@@ -232,11 +246,18 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
     static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
     t0 = time.perf_counter()
     computed = 0
+    if scheduler is not None:  # every missing chunk as a task on a Dask cluster; workers write the files
+        from .distributed import run_chunks_on_dask
+
+        missing = [k for k in range(-(-P // size)) if not (out / "chunks" / f"chunk_{k:06d}.npz").exists()]
+        if progress:
+            progress(P - sum(min(size, P - k * size) for k in missing))
+        computed = run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress)
     for k, start in enumerate(range(0, P, size)):
         path = out / "chunks" / f"chunk_{k:06d}.npz"
         n = min(size, P - start)
         if path.exists():
-            if progress:
+            if progress and scheduler is None:
                 progress(n)
             continue
         res = _compute_chunk(base, radii, static_axes, values, start, size)
@@ -262,6 +283,7 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
         "counts": {"first_kind": int(arrays["first_kind_all"].sum()), "second_kind": int(arrays["second_kind"].sum()),
                    "undecided": int(arrays["undecided"].sum())},
         "precision": str(jnp.zeros(()).dtype), "jax": jax.__version__, "devices": [str(d) for d in jax.devices()],
+        "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler", scheduler)),
     }
     (out / "sweep.json").write_text(json.dumps(summary, indent=1) + "\n")
     return summary

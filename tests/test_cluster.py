@@ -1,0 +1,76 @@
+"""Scale-out: a sweep sharded over two local devices, and on a local Dask cluster with a worker killed
+midway, gives exactly the one-machine result."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from afc_jax.sweep import run_sweep
+
+SPEC = json.loads((ROOT / "sweeps" / "specs" / "line3_three_fingers.json").read_text())
+for _a in SPEC["axes"]:
+    _a["values"]["num"] = 30  # 27,000 placements
+
+
+def same(a_dir, b_dir):
+    a, b = np.load(a_dir / "sweep.npz"), np.load(b_dir / "sweep.npz")
+    assert sorted(a.files) == sorted(b.files)
+    for k in a.files:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref")
+    run_sweep(SPEC, out, memory_mb=120, samples_out=0)
+    return out
+
+
+def test_two_local_devices_identical(reference, tmp_path):
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(SPEC))
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    code = ("import sys, jax, afc_jax, json; from afc_jax.sweep import run_sweep; "
+            "assert len(jax.local_devices()) == 2; "
+            f"run_sweep(json.load(open({str(path)!r})), {str(tmp_path / 'out')!r}, memory_mb=120, samples_out=0)")
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
+    same(reference, tmp_path / "out")
+
+
+def test_dask_cluster_with_a_worker_killed(reference, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        out = tmp_path / "cluster"
+        result = {}
+
+        def run():
+            result["summary"] = run_sweep(SPEC, out, memory_mb=120, samples_out=0, scheduler=client)
+
+        th = threading.Thread(target=run)
+        th.start()
+        deadline = time.time() + 300
+        while len(list((out / "chunks").glob("chunk_??????.npz"))) < 3 and time.time() < deadline:
+            time.sleep(0.05)
+        pids = client.run(os.getpid)
+        victim = sorted(pids.values())[0]
+        os.kill(victim, signal.SIGKILL)  # the nanny restarts it; its task runs again elsewhere
+        th.join(timeout=600)
+        assert not th.is_alive()
+        killed_mid_sweep = len(list((out / "chunks").glob("chunk_??????.npz")))
+    s = result["summary"]
+    assert s["computed_now"] == s["placements"] == 27000 and s["resumed_from_disk"] == 0
+    assert killed_mid_sweep == -(-27000 // s["chunk"])
+    assert not list((out / "chunks").glob("*.tmp.npz"))
+    same(reference, out)
+    # run again on the finished folder: nothing is computed twice
+    again = run_sweep(SPEC, out, memory_mb=120, samples_out=0)
+    assert again["computed_now"] == 0
