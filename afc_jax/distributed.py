@@ -1,8 +1,12 @@
 """Running a sweep's chunks on many devices and many machines (host side).
 
-- Many local devices: ``solve_sharded`` splits a chunk over all local JAX devices with ``jax.shard_map``
-  over a one-axis ``Mesh`` (each device runs its own simplex loops on its slice; no communication). Every
-  placement is solved by the same operations as on one device, so results are bit-identical.
+- Many local devices: ``solve_sharded`` splits a chunk into one contiguous slice per local JAX device and
+  runs the jitted solver on every device at once (one host thread each; no communication). Every
+  placement is solved by the same operations as on one device, so results are bit-identical. It is used
+  for accelerators only (see ``use_multi_device``): with two host CPU devices (XLA_FLAGS
+  --xla_force_host_platform_device_count=2) both this and a single ``jax.shard_map`` over a device mesh
+  hung the XLA CPU runtime after a few chunks (jaxlib 0.10.2), so CPU hosts scale out with processes
+  (Dask workers) instead. The GPU path could not be run here (no GPU was lent to this task).
 - Many machines: ``run_chunks_on_dask`` submits one task per missing chunk to a Dask distributed
   scheduler. Each task recomputes its chunk from the spec and writes ``DIR/chunks/chunk_K.npz`` itself
   (atomically: a temporary file, then a rename), so DIR must be a directory that every worker sees at the
@@ -13,7 +17,6 @@
 
 from __future__ import annotations
 
-import functools
 import os
 from pathlib import Path
 
@@ -25,31 +28,35 @@ def local_devices() -> list:
     return list(jax.local_devices())
 
 
-@functools.lru_cache(maxsize=None)
-def _sharded_solver(axes, careful, n_dev):
-    from jax.sharding import Mesh, PartitionSpec as P
-
-    from .sweep import _solve_chunk_impl
-
-    mesh = Mesh(np.array(local_devices()[:n_dev]), ("d",))
-
-    def body(base, radii, values):
-        return _solve_chunk_impl(base, radii, values, axes, careful)
-
-    f = jax.shard_map(body, mesh=mesh, in_specs=(P(), P(), P("d")), out_specs=P("d"), check_vma=False)
-    return jax.jit(f)
+def use_multi_device() -> bool:
+    """Split chunks over the local devices: when there are several and they are accelerators, or when
+    ``AFC_JAX_MULTI_DEVICE=1`` (``0`` turns it off)."""
+    flag = os.environ.get("AFC_JAX_MULTI_DEVICE")
+    if flag is not None:
+        return flag == "1" and len(local_devices()) > 1
+    return len(local_devices()) > 1 and jax.default_backend() != "cpu"
 
 
 def solve_sharded(base, radii, values, axes, careful=False, devices: int | None = None) -> dict:
-    """``_solve_chunk`` with the chunk's placements split over ``devices`` local devices (default all).
-    ``values`` (size, n_axes) is padded to a multiple of the device count; results are cut back."""
-    n_dev = devices or len(local_devices())
-    size = values.shape[0]
-    pad = (-size) % n_dev
-    if pad:
-        values = np.concatenate([values, np.repeat(values[:1], pad, axis=0)])
-    out = _sharded_solver(axes, careful, n_dev)(base, radii, values)
-    return {k: v[:size] for k, v in out.items()}
+    """``_solve_chunk`` with the chunk's placements split over ``devices`` local devices (default all):
+    each device gets one contiguous slice, solved by its own jitted call, all devices at once (one host
+    thread per device). Results are concatenated back in order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .sweep import _solve_chunk
+
+    devs = local_devices()[: devices or len(local_devices())]
+    parts = np.array_split(np.arange(values.shape[0]), len(devs))
+
+    def run(dev, idx):
+        if len(idx) == 0:
+            return None
+        b, r, v = jax.device_put((base, radii, values[idx]), dev)
+        return jax.device_get(_solve_chunk(b, r, v, axes, careful=careful))
+
+    with ThreadPoolExecutor(len(devs)) as pool:
+        outs = [o for o in pool.map(run, devs, parts) if o is not None]
+    return {k: np.concatenate([o[k] for o in outs]) for k in outs[0]}
 
 
 def _dask_task(spec: dict, out: str, k: int, size: int) -> int:

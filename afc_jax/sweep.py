@@ -118,6 +118,28 @@ def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
     return np.stack(cols, axis=1), (samples,)
 
 
+class Placements:
+    """The axis-value vectors of a sweep, by flat index, without materialising a grid: ``take(idx)``
+    returns (len(idx), n_axes) values. Random samples are drawn once, in full (seeded), on first use."""
+
+    def __init__(self, axes, samples, seed):
+        self.axes, self.samples, self.seed = axes, samples, seed
+        self.shape = (samples,) if samples is not None else tuple(len(a[3]) for a in axes)
+        self._drawn = None
+
+    def __len__(self) -> int:
+        return int(np.prod(self.shape))
+
+    def take(self, idx) -> np.ndarray:
+        idx = np.asarray(idx, np.int64)
+        if self.samples is not None:
+            if self._drawn is None:
+                self._drawn = placements(self.axes, self.samples, self.seed)[0]
+            return self._drawn[idx]
+        sub = np.unravel_index(idx, self.shape)
+        return np.stack([a[3][i] for a, i in zip(self.axes, sub)], axis=1)
+
+
 def _solve_chunk_impl(base, radii, values, axes, careful=False):
     res = analyse_batch_impl(jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values),
                              careful=careful)
@@ -130,8 +152,12 @@ _solve_chunk = jax.jit(_solve_chunk_impl, static_argnames=("axes", "careful"))
 
 
 def _solve(base, radii, vals, axes, careful=False):
-    """One chunk on one device, or split over all local devices when there are several."""
-    if len(jax.local_devices()) > 1:
+    """One chunk on one device, or split over the local devices when there are several accelerators (or
+    ``AFC_JAX_MULTI_DEVICE=1``). Several *CPU* devices are not used: running on two host CPU devices at
+    once hung the XLA CPU runtime here (jaxlib 0.10.2), with shard_map and with one thread per device."""
+    from .distributed import use_multi_device
+
+    if use_multi_device():
         from .distributed import solve_sharded
 
         return solve_sharded(base, radii, vals, axes, careful)
@@ -174,12 +200,12 @@ def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:
     return out
 
 
-def write_samples(out: Path, scene, base, radii, static_axes, values, shape, arrays, count: int,
+def write_samples(out: Path, scene, base, radii, static_axes, pl: Placements, shape, arrays, count: int,
                   seed: int = 0) -> int:
     """``out/samples.jsonl``: a seeded random sample of the sweep's placements as full scenes, each with
     its grid index and verdicts, for re-checking a sweep with another tool. Returns the number written."""
-    pick = np.sort(np.random.default_rng(seed).choice(len(values), min(count, len(values)), replace=False))
-    scenes = _placed_scenes(scene, base, radii, static_axes, values[pick])
+    pick = np.sort(np.random.default_rng(seed).choice(len(pl), min(count, len(pl)), replace=False))
+    scenes = _placed_scenes(scene, base, radii, static_axes, pl.take(pick))
     with open(out / "samples.jsonl", "w") as fh:
         for flat, s in zip(pick, scenes):
             idx = np.unravel_index(flat, shape)
@@ -193,14 +219,14 @@ def write_samples(out: Path, scene, base, radii, static_axes, values, shape, arr
     return len(pick)
 
 
-def _compute_chunk(base, radii, static_axes, values, start: int, size: int) -> dict:
-    """Results of placements ``values[start:start + size]`` (the last chunk is padded to ``size`` with its
+def _compute_chunk(base, radii, static_axes, pl: Placements, start: int, size: int) -> dict:
+    """Results of placements ``start .. start + size - 1`` (the last chunk is padded to ``size`` with its
     first placement: one shape, one compilation). A chunk with an unfinished program is solved again with
     the careful settings, which replace the unfinished placements' results."""
-    n = min(size, len(values) - start)
-    vals = np.zeros((size, values.shape[1]))
-    vals[:n] = values[start:start + n]
-    vals[n:] = values[start]
+    n = min(size, len(pl) - start)
+    vals = np.zeros((size, len(pl.axes)))
+    vals[:n] = pl.take(np.arange(start, start + n))
+    vals[n:] = vals[0]
     res = jax.device_get(_solve(base, radii, vals, static_axes))
     if res["undecided"][:n].any():
         again = jax.device_get(_solve(base, radii, vals, static_axes, careful=True))
@@ -212,9 +238,9 @@ def _compute_chunk(base, radii, static_axes, values, start: int, size: int) -> d
 def recompute_chunk(spec: dict, k: int, size: int) -> dict:
     """Chunk ``k`` of a sweep with chunks of ``size`` placements, computed afresh (to check files on disk)."""
     scene, radii, axes, samples, seed = load_spec(spec)
-    values, _ = placements(axes, samples, seed)
     base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
-    return _compute_chunk(base, radii, tuple((kind, i, d) for _, kind, i, _, d in axes), values, k * size, size)
+    return _compute_chunk(base, radii, tuple((kind, i, d) for _, kind, i, _, d in axes),
+                          Placements(axes, samples, seed), k * size, size)
 
 
 def count_placements(axes, samples) -> int:
@@ -233,8 +259,8 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
     (out / "chunks").mkdir(parents=True, exist_ok=True)
     digest = _spec_hash(spec)
     stamp = out / "spec.json"
-    values, shape = placements(axes, samples, seed)
-    P = len(values)
+    pl = Placements(axes, samples, seed)
+    shape, P = pl.shape, len(pl)
     size = min(chunk_size(scene, memory_mb), P)
     if stamp.exists():
         old = json.loads(stamp.read_text())
@@ -260,7 +286,7 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
             if progress and scheduler is None:
                 progress(n)
             continue
-        res = _compute_chunk(base, radii, static_axes, values, start, size)
+        res = _compute_chunk(base, radii, static_axes, pl, start, size)
         tmp = path.with_suffix(".tmp.npz")
         np.savez(tmp, **res)
         os.replace(tmp, path)  # a chunk file exists only when complete
@@ -275,7 +301,7 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
     arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
     np.savez_compressed(out / "sweep.npz", **arrays)
     if samples_out:
-        write_samples(out, scene, base, radii, static_axes, values, shape, arrays, samples_out)
+        write_samples(out, scene, base, radii, static_axes, pl, shape, arrays, samples_out)
     summary = {
         "spec": spec, "placements": P, "shape": list(shape), "chunk": size,
         "computed_now": computed, "resumed_from_disk": P - computed, "seconds_this_run": round(elapsed, 3),

@@ -1,4 +1,4 @@
-"""Scale-out: a sweep sharded over two local devices, and on a local Dask cluster with a worker killed
+"""Scale-out: a sweep with two host CPU devices present, and on a local Dask cluster with a worker killed
 midway, gives exactly the one-machine result."""
 
 import json
@@ -34,12 +34,15 @@ def reference(tmp_path_factory):
     return out
 
 
-def test_two_local_devices_identical(reference, tmp_path):
+def test_two_host_cpu_devices_fall_back_to_one_and_are_identical(reference, tmp_path):
+    """Two forced host CPU devices: the sweep uses one of them (running on both at once hung XLA's CPU
+    runtime here) and gives the one-device result."""
     path = tmp_path / "spec.json"
     path.write_text(json.dumps(SPEC))
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
     code = ("import sys, jax, afc_jax, json; from afc_jax.sweep import run_sweep; "
-            "assert len(jax.local_devices()) == 2; "
+            "from afc_jax.distributed import use_multi_device; "
+            "assert len(jax.local_devices()) == 2 and not use_multi_device(); "
             f"run_sweep(json.load(open({str(path)!r})), {str(tmp_path / 'out')!r}, memory_mb=120, samples_out=0)")
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
     same(reference, tmp_path / "out")
@@ -60,15 +63,15 @@ def test_dask_cluster_with_a_worker_killed(reference, tmp_path):
         deadline = time.time() + 300
         while len(list((out / "chunks").glob("chunk_??????.npz"))) < 3 and time.time() < deadline:
             time.sleep(0.05)
+        at_kill = len(list((out / "chunks").glob("chunk_??????.npz")))
         pids = client.run(os.getpid)
         victim = sorted(pids.values())[0]
         os.kill(victim, signal.SIGKILL)  # the nanny restarts it; its task runs again elsewhere
         th.join(timeout=600)
         assert not th.is_alive()
-        killed_mid_sweep = len(list((out / "chunks").glob("chunk_??????.npz")))
     s = result["summary"]
     assert s["computed_now"] == s["placements"] == 27000 and s["resumed_from_disk"] == 0
-    assert killed_mid_sweep == -(-27000 // s["chunk"])
+    assert 3 <= at_kill < -(-27000 // s["chunk"])  # the worker died in the middle of the sweep
     assert not list((out / "chunks").glob("*.tmp.npz"))
     same(reference, out)
     # run again on the finished folder: nothing is computed twice

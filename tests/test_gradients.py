@@ -66,14 +66,14 @@ def test_gradients_match_finite_differences(dim):
         assert np.all(np.isfinite(jvp))
         assert rel.max() < 1e-5, (kind, rel.max())
         assert np.all(jvp[Q0 == 0] == 0)  # the kind fails: Q is 0 around the scene
-        checked[kind] = int(smooth.sum())
+        checked[kind] = (int(smooth.sum()), float(f"{rel.max():.2e}"))
         # reverse mode gives the same directional derivative
         Qr, gr = quality_and_grad(batch, kind)
         dot = sum(np.sum(np.asarray(getattr(gr, f)) * v[f], axis=tuple(range(1, v[f].ndim))) for f in FIELDS)
         np.testing.assert_allclose(dot, jvp, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(Qr, Q0, rtol=1e-12)
-    print(f"{dim}D: finite-difference checks on {checked} scenes of {len(scenes)}")
-    assert checked["first"] >= 50 and checked["second"] >= 50
+    print(f"{dim}D: (scenes checked, max relative error) by kind: {checked}, of {len(scenes)} scenes")
+    assert checked["first"][0] >= 50 and checked["second"][0] >= 50
 
 
 def test_exact_quality_equals_the_verdict_path():
