@@ -42,7 +42,10 @@ def timed(spec, out, **kw):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--num", type=int, default=48)
+    ap.add_argument("--projection-only", action="store_true", help="rewrite projection.md from bench_cluster.json")
     args = ap.parse_args()
+    if args.projection_only:
+        return projection(json.loads((RESULTS / "cluster" / "bench_cluster.json").read_text()))
     spec, warm = spec_for(args.num), spec_for(args.num, 0.99)
     P = args.num ** 3
     rows = {}
@@ -79,19 +82,34 @@ def main():
               "command": "python sweeps/bench_cluster.py"}
     (out / "bench_cluster.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
+    projection(result)
+
+
+def projection(result):
+    out = RESULTS / "cluster"
+    table, chunk = result["rows"], result["chunk"]
     per_core = max(r["placements_per_s"] for r in table if r["configuration"].startswith("Dask, 1"))
     eff = next(r["parallel_efficiency"] for r in table if r["configuration"] == "Dask, 2 worker(s)")
     bytes_per = 3 + 1 + 1 + 8 + 8 + 1  # first_kind (m = 3), first_kind_all, second_kind, 2 x Q, undecided
-    lines = [f"# Projection: a 10^9-placement sweep (three discs, three fingers; measured on {machine()})", "",
+    lines = [f"# Projection: a 10^9-placement sweep (three discs, three fingers; measured on {result['machine']})", "",
              f"Measured: {per_core:,.0f} placements/s per single-threaded Dask worker; 2 workers on this 2-core "
              f"machine ran at a parallel efficiency of {eff:.2f}. Assuming that rate per core and that efficiency "
-             "across machines (chunks are independent; the scheduler handles about 1,000-5,000 tasks/s, far "
-             "above the ~1-10 chunks/s per core here), the wall time of 10^9 placements is:", "",
-             "| machines x cores | wall time |", "|---|---|"]
+             "across machines (chunks are independent), the wall time of 10^9 placements is below. The Dask "
+             "scheduler spends about 1 ms per task (its documented overhead), so it serves about 1,000 tasks/s: "
+             "the chunk must hold at least (total rate / 1,000) placements, which `--memory-mb` sets "
+             f"({chunk:,} placements per GB of budget here).", "",
+             "| machines x cores | wall time | chunks/s with 1 GB chunks | --memory-mb needed |", "|---|---|---|---|"]
     for nm, cores in ((1, 2), (10, 16), (100, 16), (1000, 16)):
-        secs = 1e9 / (per_core * nm * cores * eff)
-        lines.append(f"| {nm} x {cores} | {secs / 3600:.1f} h |" if secs > 3600 else f"| {nm} x {cores} | {secs / 60:.1f} min |")
-    lines += ["", f"Storage: {bytes_per} bytes per placement in the chunk files (m = 3): "
+        rate = per_core * nm * cores * eff
+        secs = 1e9 / rate
+        tasks = rate / chunk
+        need = max(1024, int(1024 * tasks / 1000) + 1)
+        wall = f"{secs / 3600:.1f} h" if secs > 3600 else f"{secs / 60:.1f} min"
+        lines.append(f"| {nm} x {cores} | {wall} | {tasks:,.0f} | {need:,} |")
+    lines += ["", "The last row needs chunks of ~19 GB per worker process, more memory than a 16-core machine has per "
+              "core: there the scheduler, not the compute, sets the pace, and a 10^9 sweep is better run on "
+              "~100 machines (about a minute) than on 1,000.",
+              "", f"Storage: {bytes_per} bytes per placement in the chunk files (m = 3): "
               f"{bytes_per * 1e9 / 1e9:.0f} GB for 10^9, in {1e9 / chunk:,.0f} chunk files of {chunk:,} placements "
               "with the default 1 GB budget (raise `--memory-mb` on bigger machines to cut the file count). "
               "`sweep.npz` (compressed) is smaller, but it is assembled in the memory of the machine that runs "
