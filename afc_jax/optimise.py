@@ -101,18 +101,20 @@ def _penetration(base, radii, objs, points, clearance):
     return jnp.sum(jnp.where(other, depth, 0.0) ** 2, axis=1)
 
 
+_penetrations = jax.vmap(_penetration, in_axes=(None, None, 0, 0, None))  # (B, F) over starts
+
+
 @functools.partial(jax.jit, static_argnames=("kind", "steps", "every"))
 def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, kind, steps, every):
     """All starts at once: (final directions (B, F, d), smoothed Q per step (steps, B), snapshots).
     ``taus``, ``softs``: (steps, B) schedules; ``lr``: (B,) step sizes (per start)."""
-    opt = optax.chain(optax.scale_by_adam(), optax.scale_by_learning_rate(1.0))
+    opt = optax.scale_by_adam()  # Adam directions; each start's step size lr[b] is applied below
     place = jax.vmap(place_fingers, in_axes=(None, None, 0, 0))
 
     def loss(u, tau, soft):
         batch = place(base, radii, objs, u)
         Q = getattr(quality(batch, tau, soft), kind)
-        pen = jax.vmap(_penetration, in_axes=(None, None, 0, 0, None))(base, radii, objs, batch.finger_points,
-                                                                         clearance)
+        pen = _penetrations(base, radii, objs, batch.finger_points, clearance)
         per = -jnp.log(Q) + w_collision * jnp.sum(pen, axis=1)
         return jnp.sum(per), Q
 
@@ -121,7 +123,7 @@ def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, k
         (_, Q), g = jax.value_and_grad(loss, has_aux=True)(u, *ts)
         g = jnp.where(jnp.isfinite(g), g, 0.0)
         upd, state = opt.update(g, state, u)
-        u = optax.apply_updates(u, upd * lr[:, None, None])
+        u = u - lr[:, None, None] * upd
         u = u / jnp.linalg.norm(u, axis=-1, keepdims=True)  # stay on the unit sphere: steps keep their size
         return (u, state), (Q, u)
 
@@ -133,7 +135,7 @@ def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, k
 def _exact(base, radii, objs, u, clearance, careful=False):
     batch = jax.vmap(place_fingers, in_axes=(None, None, 0, 0))(base, radii, objs, u)
     res = analyse_batch_impl(batch, careful=careful)
-    pen = jax.vmap(_penetration, in_axes=(None, None, 0, 0, None))(base, radii, objs, batch.finger_points, clearance)
+    pen = _penetrations(base, radii, objs, batch.finger_points, clearance)
     return res, jnp.all(pen == 0.0, axis=1), batch
 
 

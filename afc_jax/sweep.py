@@ -21,7 +21,6 @@ chunks already written when it is run again with the same spec and DIR.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import os
@@ -140,9 +139,13 @@ class Placements:
         return np.stack([a[3][i] for a, i in zip(self.axes, sub)], axis=1)
 
 
+def _place_all(base, radii, values, axes):
+    """Every placement of ``values`` (P, n_axes) as a batch of scenes, built on the device."""
+    return jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values)
+
+
 def _solve_chunk_impl(base, radii, values, axes, careful=False):
-    res = analyse_batch_impl(jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values),
-                             careful=careful)
+    res = analyse_batch_impl(_place_all(base, radii, values, axes), careful=careful)
     undecided = ~(res.first_decided & res.second_decided)
     return dict(first_kind=res.first_per_object, first_kind_all=res.first_kind, second_kind=res.second_kind,
                 quality_first=res.quality_first, quality_second=res.quality_second, undecided=undecided)
@@ -177,9 +180,7 @@ def _spec_hash(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
 
 
-@functools.partial(jax.jit, static_argnames="axes")
-def _place_batch(base, radii, values, axes):
-    return jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values)
+_place_batch = jax.jit(_place_all, static_argnames="axes")
 
 
 def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import platform
 import shutil
 import subprocess
@@ -14,6 +15,7 @@ RESULTS = ROOT / "results"
 
 
 def machine() -> str:
+    """CPU model, core count, OS and Python: the machine a benchmark ran on."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -22,9 +24,7 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    import os
-
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.system()}"
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python {platform.python_version()}"
 
 
 def run_spec(spec: dict | str | Path, name: str, *, slices: dict | None = None, samples: int = 100,

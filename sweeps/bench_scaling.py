@@ -18,7 +18,6 @@ import sys
 import tempfile
 import time
 
-import numpy as np
 
 from _common import RESULTS, ROOT, machine
 

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "sweeps"))
 
-from bench_check import machine  # noqa: E402
+from _common import machine  # noqa: E402
 from highs_oracle import oracle  # noqa: E402
 
 

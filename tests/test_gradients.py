@@ -109,7 +109,6 @@ def test_smoothed_quality_tends_to_exact():
 
 def test_no_nan_gradients_on_degenerate_scenes():
     """Infeasible, rank-deficient, mu = 0, repeated fingers, a finger at the object contact, padding."""
-    rng = np.random.default_rng(5)
     scenes = gen.random_scenes(80, seed=9, degenerate_fraction=1.0)
     s = gen.paper_case(2)
     s["fingers"].append({"object": 0, "point": [1.0, 0.0], "normal": [-1.0, 0.0], "mu": 0.0})
@@ -123,4 +122,3 @@ def test_no_nan_gradients_on_degenerate_scenes():
                 assert np.all(np.isfinite(Q))
                 for f in FIELDS:
                     assert np.all(np.isfinite(np.asarray(getattr(g, f)))), (dim, kind, tau, f)
-    assert rng is not None

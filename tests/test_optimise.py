@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 import afc_jax
 from afc_jax import generate as gen
@@ -10,9 +11,16 @@ from afc_jax.cli import main
 from afc_jax.optimise import optimise
 
 
-def test_cli_finds_a_second_kind_grasp_of_two_discs(tmp_path, capsys):
+@pytest.fixture
+def two_discs(tmp_path):
+    """Two touching unit discs (mu = 1), written as a scene file."""
     path = tmp_path / "two.json"
     path.write_text(json.dumps(gen.line_of_discs(2)))
+    return path
+
+
+def test_cli_finds_a_second_kind_grasp_of_two_discs(two_discs, tmp_path, capsys):
+    path = two_discs
     out = tmp_path / "out"
     assert main(["optimise", str(path), "--fingers", "3", "--kind", "second", "--out", str(out),
                  "--starts", "32", "--steps", "80"]) == 0
@@ -39,10 +47,9 @@ def test_cli_finds_a_second_kind_grasp_of_two_discs(tmp_path, capsys):
     assert (out / "convergence.png").stat().st_size > 1000 and (out / "grasp.png").stat().st_size > 1000
 
 
-def test_reports_when_no_placement_exists(tmp_path, capsys):
+def test_reports_when_no_placement_exists(two_discs, tmp_path, capsys):
     """Two fingers cannot give two touching discs the second kind (eq 20: 2n + 2r > 3m needs n >= 3)."""
-    path = tmp_path / "two.json"
-    path.write_text(json.dumps(gen.line_of_discs(2)))
+    path = two_discs
     out = tmp_path / "none"
     assert main(["optimise", str(path), "--fingers", "2", "--kind", "second", "--out", str(out),
                  "--starts", "16", "--steps", "30"]) == 1
@@ -86,8 +93,6 @@ def test_readme_quality_loss_example_improves_the_grasp():
     assert after > 1.5 * before > 0
 
 
-def test_bad_mu_option(tmp_path, capsys):
-    path = tmp_path / "two.json"
-    path.write_text(json.dumps(gen.line_of_discs(2)))
-    assert main(["optimise", str(path), "--fingers", "3", "--out", str(tmp_path / "o"), "--mu", "-2"]) == 2
+def test_bad_mu_option(two_discs, tmp_path, capsys):
+    assert main(["optimise", str(two_discs), "--fingers", "3", "--out", str(tmp_path / "o"), "--mu", "-2"]) == 2
     assert "mu must be" in capsys.readouterr().err
