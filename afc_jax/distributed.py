@@ -83,7 +83,10 @@ def run_chunks_on_dask(address, spec: dict, out: Path, size: int, missing: list[
         from distributed import Client, as_completed
     except ImportError as e:  # pragma: no cover - the extra is not installed
         raise RuntimeError("afc-jax sweep --scheduler needs dask distributed: pip install 'afc-jax[cluster]'") from e
-    client = address if isinstance(address, Client) else Client(address)
+    try:
+        client = address if isinstance(address, Client) else Client(address)
+    except (OSError, ValueError) as e:  # OSError includes the connection timeout
+        raise RuntimeError(f"scheduler {address!r}: cannot connect: {e}") from None
     try:
         futures = [client.submit(_dask_task, spec, str(out), k, size, key=f"afc-chunk-{k}-{out.name}-{os.getpid()}",
                                  retries=retries, pure=False) for k in missing]

@@ -77,3 +77,17 @@ def test_dask_cluster_with_a_worker_killed(reference, tmp_path):
     # run again on the finished folder: nothing is computed twice
     again = run_sweep(SPEC, out, memory_mb=120, samples_out=0)
     assert again["computed_now"] == 0
+
+
+def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
+    dask = pytest.importorskip("dask")
+    pytest.importorskip("distributed")
+    from afc_jax.cli import main
+
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(SPEC))
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--quiet",
+                     "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    err = capsys.readouterr().err
+    assert "scheduler 'tcp://127.0.0.1:1': cannot connect" in err
