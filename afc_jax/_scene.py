@@ -318,6 +318,8 @@ def pack(scenes: Sequence[Scene], *, M: int | None = None, F: int | None = None,
     M = M if M is not None else max(s.m for s in scenes)
     F = F if F is not None else max(s.n for s in scenes)
     C = C if C is not None else max(s.r for s in scenes)
+    if F + C == 0:
+        F = 1  # one masked finger slot: the LPs need at least one column (no contact: no AFC)
     B, d, k = len(scenes), dim, (1 if dim == 2 else 3)
     pos = np.zeros((B, M, d)); mass = np.ones((B, M)); iner = np.tile(np.eye(k), (B, M, 1, 1))
     omask = np.zeros((B, M), bool)

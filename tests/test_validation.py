@@ -106,3 +106,16 @@ def test_usage_error_exit_2():
     with pytest.raises(SystemExit) as info:
         main(["check"])
     assert info.value.code == 2
+
+
+def test_scene_without_any_contact_has_no_afc():
+    """A scene with objects but no finger and no object contact is valid and has neither kind
+    (this used to crash: the padded LPs had no column)."""
+    import afc_jax
+
+    for dim, iner in ((2, 0.5), (3, [1, 1, 1])):
+        s = {"dim": dim, "objects": [{"position": [0.0] * dim, "mass": 1.0, "inertia": iner},
+                                     {"position": [2.0] + [0.0] * (dim - 1), "mass": 1.0, "inertia": iner}]}
+        r = afc_jax.check(s)
+        assert r["first_kind"]["holds"] is False and r["second_kind"]["holds"] is False
+        assert r["first_kind"]["quality"] == 0.0
