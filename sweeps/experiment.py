@@ -3,7 +3,8 @@
 Runs eq (21) on the second-kind grasp and on the first-kind grasp, for the paper's path (the mass
 centre 0.02 m to the left in 13 s and back in 13 s) and for the same path across the line of centres
 (upwards). Writes trajectory.csv (second-kind grasp, paper's path), trajectory_<grasp>_<path>.csv for
-every run, fig7.png, contrast.png, frames_<grasp>_<path>.png and summary.json.
+every run, fig7.png, contrast.png, frames_<grasp>_<path>.png and summary.json; and an ablation, eq (21)
+without the controller's shape term and tip hold, on the second-kind grasp across the line.
 
     python sweeps/experiment.py [--duration 26]
 """
@@ -56,10 +57,21 @@ def main(argv=None) -> int:
                   f"{s['max_relative_rotation_deg']:.3f} deg, fingers off {s['samples_with_finger_off']}, "
                   f"cylinders apart {s['samples_with_cylinders_apart']}/{s['samples']}, "
                   f"wall {s['sim_wall_s']:.1f} s", flush=True)
+    # ablation: eq (21) alone (no shape term, no tip hold) on the second-kind grasp across the line
+    res = am.run_experiment(grasps["second_kind"], duration=args.duration, half_period=args.duration / 2,
+                            direction=PATHS["across"], controller_kw=dict(shape_stiffness=0.0, tip_stiffness=0.0))
+    runs["second_kind_across_eq21_alone"] = res
+    summary["runs"]["second_kind_across_eq21_alone"] = res["summary"]
+    write_csv(out / "trajectory_second_kind_across_eq21_alone.csv", res["trajectory"])
+    s = res["summary"]
+    print(f"second_kind_across_eq21_alone: max |p_G - p_Gd| {s['max_tracking_error_mm']:.3f} mm, max |theta_1 - theta_2| "
+          f"{s['max_relative_rotation_deg']:.3f} deg, cylinders apart {s['samples_with_cylinders_apart']}/{s['samples']}",
+          flush=True)
     write_csv(out / "trajectory.csv", runs["second_kind_left"]["trajectory"])
     fig7({"second-kind grasp": runs["second_kind_left"], "first-kind grasp": runs["first_kind_left"]},
          out / "fig7.png", title="Paper's path: mass centre 20 mm left in 13 s and back (eq 21)")
-    fig7({"second-kind grasp": runs["second_kind_across"], "first-kind grasp": runs["first_kind_across"]},
+    fig7({"second-kind grasp": runs["second_kind_across"], "first-kind grasp": runs["first_kind_across"],
+          "second-kind grasp, eq 21 alone": runs["second_kind_across_eq21_alone"]},
          out / "contrast.png", title="Same path across the line of centres (upwards)")
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return 0

@@ -162,8 +162,11 @@ def short_runs():
     out = {}
     for gname in ("second_kind", "first_kind"):
         for pname, direction in (("left", (-1.0, 0.0)), ("across", (0.0, 1.0))):
-            out[gname, pname] = am.run_experiment(g[gname], duration=2.0, half_period=1.0, stroke=0.02,
+            out[gname, pname] = am.run_experiment(g[gname], duration=1.0, half_period=0.5, stroke=0.005,
                                                   direction=direction)["summary"]
+    # the contrast needs the whole 20 mm stroke (here in 2 s, 13x faster than the paper's)
+    out["first_kind", "across_20mm"] = am.run_experiment(g["first_kind"], duration=2.0, half_period=1.0,
+                                                         direction=(0.0, 1.0))["summary"]
     return out
 
 
@@ -180,10 +183,30 @@ def test_second_kind_grasp_tracks_and_keeps_the_objects_together(short_runs):
         s = short_runs["second_kind", path]
         assert s["samples_with_cylinders_apart"] == 0 and s["samples_with_finger_off"] == [0, 0, 0]
         assert s["max_tracking_error_mm"] < 2.0
-        assert s["max_relative_rotation_deg"] < 6.0  # measured 0.6 (left) and 4.0 (across) deg in this 2 s version
+        assert s["max_relative_rotation_deg"] < 2.0
 
 
 def test_first_kind_grasp_loses_the_objects_across_the_line_of_centres(short_runs):
-    s = short_runs["first_kind", "across"]
-    assert s["samples_with_cylinders_apart"] > 0 or s["max_tracking_error_mm"] > 5.0
-    assert short_runs["first_kind", "left"]["samples_with_cylinders_apart"] == 0
+    s = short_runs["first_kind", "across_20mm"]
+    assert s["samples_with_cylinders_apart"] > 0 and s["max_tracking_error_mm"] > 5.0
+    assert s["max_relative_rotation_deg"] > 20.0
+    # along the line of centres (pushing), the end-finger grasp does track
+    left = short_runs["first_kind", "left"]
+    assert left["samples_with_cylinders_apart"] == 0 and left["max_tracking_error_mm"] < 2.0
+
+
+def test_rigid_fit_recovers_a_rigid_motion_of_the_fingertips():
+    g = am.paper_grasps()["second_kind"]
+    model, data = am.make_model(g)
+    ctl = am.Eq21Controller(model, data, g)
+    th, tr = 0.3, np.array([0.004, -0.002])
+    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+
+    class Moved:  # only what rigid_fit reads
+        geom_xpos = data.geom_xpos.copy()
+
+    for j, gid in enumerate(ctl.tips):
+        Moved.geom_xpos[gid, :2] = R @ ctl.tips0[j] + tr
+    th_fit, tr_fit = ctl.rigid_fit(Moved)
+    assert th_fit == pytest.approx(th, abs=1e-12)
+    np.testing.assert_allclose(tr_fit, tr, atol=1e-12)

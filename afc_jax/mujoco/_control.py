@@ -75,8 +75,19 @@ class Eq21Controller:
       leans on friction as little as the grasp allows), scaled so that the mean
       normal force of the loaded fingers is ``squeeze`` (N), and kept in each contact's (normal,
       tangent) frame as the grasp moves.
-    - ``posture`` (N m / rad, default 0): an optional term in the null space of each D_Cj, pulling the
-      joints towards their start; it applies no static contact force.
+    - Shape term (``shape_stiffness``, default 1; 0 gives eq (21) alone): eq (21) is stiff only in the
+      group's rigid motion; in every other motion of the fingertips the fingers are pure force sources,
+      and round fingertips squeezing round objects under force control are unstable (the grasp's
+      geometric stiffness is negative, in proportion to the squeeze). Measured here: with eq (21) alone
+      the second-kind grasp loses the cylinders after 8 s (squeeze 1 N), 13-17 s (0.5 N) or 17 s
+      (0.25 N) of the 26 s run across the line of centres. The shape term adds, per finger,
+      shape_stiffness * (k / l_j^2) * J_cj^T r_j, with r_j the fingertip centre's residual from the
+      rigid motion fitted to all fingertips (:meth:`rigid_fit`) and J_cj the tip centre's Jacobian: a
+      spring on the grasp's shape, acting on nothing that eq (21) acts on (the residual of a rigid
+      motion is zero).
+    - Tip orientation (``tip_stiffness`` N m / rad, ``tip_damping`` N m s / rad): each finger has three
+      joints for a two-component contact force; :meth:`tip_hold_torque` holds link 3's world angle with
+      a pure moment on link 3 (no force on the tip's centre).
     - Feedback (``feedback="kinematic"``, default): p_G and theta_G are those of the rigid motion that
       best maps the fingertip centres at the start to the current ones (:meth:`rigid_fit`), as the paper
       computed them from the hand's kinematics; ``"state"`` uses the cylinders' true poses instead
@@ -84,13 +95,11 @@ class Eq21Controller:
       fingertip's centre.
     - Parked fingers (``FingerPlacement.touching=False``) take no part; their joints hold their start
       angles with stiffness k.
-    - Known limitation: the grasp has no stiffness against the spherical fingertips rolling along the
-      cylinders (eq 21 acts on the group's pose only). In runs of a few seconds the rolling stays small;
-      in the paper's 26 s run it grows until the cylinders are lost (results/experiment/README.md).
     """
 
     def __init__(self, model, data, grasp: Grasp, *, gain_mnm_per_deg: float = 20.0, squeeze: float = 0.5,
-                 posture: float = 0.0, bias_mu_scale: float = 0.9, feedback: str = "kinematic"):
+                 tip_stiffness: float = 0.005, tip_damping: float = 0.0, shape_stiffness: float = 1.0,
+                 bias_mu_scale: float = 0.9, feedback: str = "kinematic"):
         import mujoco
 
         if feedback not in ("kinematic", "state"):
@@ -119,7 +128,9 @@ class Eq21Controller:
         self.masses = np.full(m, cfg.cylinder_mass)
         self.inertias = np.full(m, cfg.cylinder_inertia)
         self.k_joint = gain_mnm_per_deg * MNM_PER_DEG
-        self.posture = posture
+        self.tip_stiffness, self.tip_damping = tip_stiffness, tip_damping
+        self.shape_stiffness = shape_stiffness
+        self.phi0 = [sum(data.qpos[a] for a in adr) for adr in self.qadr]
         self.squeeze = squeeze
         self.theta0 = np.array([data.qpos[a] for a in self.obj_rot])
         self.q0 = [np.array([data.qpos[a] for a in adr]) for adr in self.qadr]
@@ -207,7 +218,7 @@ class Eq21Controller:
 
     # ------------------------------------------------------------------------------------ eq (21)
     def torques(self, data, p_Gd) -> np.ndarray:
-        """Joint torques (n_fingers, 3) of eq (21) plus the null-space posture term."""
+        """Joint torques (n_fingers, 3): eq (21), the shape term and the tip-orientation hold."""
         geo = self.geometry(data)
         DCB_DG = np.asarray(group_to_contacts(self.scene(geo)))
         p_G = self.mass_centre(geo)
@@ -220,10 +231,27 @@ class Eq21Controller:
         for j, J in enumerate(DC):
             f_bias = self.bias_local[j, 0] * nrm[j] + self.bias_local[j, 1] * _perp(nrm[j])
             tau[j] = (self.k_joint / self.l2[j]) * (J.T @ dx[j]) + J.T @ f_bias
-            q = np.array([data.qpos[a] for a in self.qadr[j]])
-            null = np.eye(3) - np.linalg.pinv(J) @ J
-            tau[j] += self.posture * (null @ (self.q0[j] - q))
+            tau[j] += self.tip_hold_torque(data, j)
+        if self.shape_stiffness:
+            th, tr = self.rigid_fit(data)
+            R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+            resid = self.tips0 @ R.T + tr - self._tips(data)
+            jacp = np.zeros((3, self.model.nv))
+            for j in range(len(DC)):
+                self.mujoco.mj_jac(self.model, data, jacp, None, data.geom_xpos[self.tips[j]], self.tip_bodies[j])
+                Jc = jacp[:2, self.dofs[j]]
+                tau[j] += self.shape_stiffness * (self.k_joint / self.l2[j]) * (Jc.T @ resid[j])
         return tau
+
+    def tip_hold_torque(self, data, j: int) -> np.ndarray:
+        """Finger j's third degree of freedom: eq (21) sets the force at the contact (two components)
+        but a finger has three joints, so the turning of its tip about the tip's centre (which rolls the
+        spherical tip along the cylinder without moving the tip's centre) is left to this term: a
+        spring-damper on link 3's world angle phi = q1 + q2 + q3. It is a pure moment on link 3 (equal
+        torques on the three joints, all about z), so it puts no force on the tip's centre."""
+        phi = sum(data.qpos[a] for a in self.qadr[j])
+        omega = sum(data.qvel[a] for a in self.dofs[j])
+        return np.full(3, self.tip_stiffness * (self.phi0[j] - phi) - self.tip_damping * omega)
 
     def apply(self, data, p_Gd) -> None:
         tau = self.torques(data, p_Gd)

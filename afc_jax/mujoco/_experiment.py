@@ -162,7 +162,9 @@ def run_experiment(grasp: Grasp, *, duration: float = 2 * HALF_PERIOD, settle: f
                        "l2_m2": ctl.l2.tolist(),
                        "bias_normal_tangent_n": ctl.bias_local.tolist(),
                        "internal_force_loaded": ctl.loaded.tolist(),
-                       "squeeze_n": ctl.squeeze, "posture_nm_per_rad": ctl.posture},
+                       "squeeze_n": ctl.squeeze, "tip_stiffness_nm_per_rad": ctl.tip_stiffness,
+                       "tip_damping_nms_per_rad": ctl.tip_damping, "shape_stiffness": ctl.shape_stiffness,
+                       "feedback": ctl.feedback},
     }
     return {"trajectory": traj, "frames": frames, "summary": summary, "scene_t0": scene0,
             "layout": layout(grasp), "grasp": grasp}

@@ -40,6 +40,7 @@ class ExperimentConfig:
     timestep: float = 0.0005  # s
     contact_timeconst: float = 0.004  # s, MuJoCo solref (stiff, critically damped contacts)
     preload_depth: float = 5e-5  # m, initial fingertip penetration so the contacts exist at once
+    noslip_iterations: int = 0  # MuJoCo's no-slip solver passes (0: off): removes the soft-friction creep
 
     @property
     def cylinder_inertia(self) -> float:
@@ -136,7 +137,7 @@ def build_mjcf(grasp: Grasp) -> str:
     fr = f"0.005 {cfg.rolling_friction}"
     out = [f'<mujoco model="afc_{grasp.name}">',
            f'  <option timestep="{cfg.timestep}" integrator="implicitfast" cone="elliptic" impratio="10"'
-           ' ccd_tolerance="1e-10" ccd_iterations="200" gravity="0 0 -9.81"/>',
+           f' ccd_tolerance="1e-10" ccd_iterations="200" noslip_iterations="{cfg.noslip_iterations}" gravity="0 0 -9.81"/>',
            f'  <default><geom solref="{tc} 1" condim="{condim}"/>'
            f'<joint damping="{cfg.joint_damping}" armature="{cfg.armature}" frictionloss="{cfg.joint_frictionloss}"/></default>',
            "  <worldbody>"]
