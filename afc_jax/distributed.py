@@ -1,12 +1,12 @@
 """Running a sweep's chunks on many devices and many machines (host side).
 
-- Many local devices: ``solve_sharded`` splits a chunk into one contiguous slice per local JAX device and
-  runs the jitted solver on every device at once (one host thread each; no communication). Every
-  placement is solved by the same operations as on one device, so results are bit-identical. It is used
-  for accelerators only (see ``use_multi_device``): with two host CPU devices (XLA_FLAGS
-  --xla_force_host_platform_device_count=2) both this and a single ``jax.shard_map`` over a device mesh
-  hung the XLA CPU runtime after a few chunks (jaxlib 0.10.2), so CPU hosts scale out with processes
-  (Dask workers) instead. The GPU path could not be run here (no GPU was lent to this task).
+- Many local devices: ``solve_sharded`` shards a chunk's placements over the local JAX devices with
+  ``jax.sharding`` (a one-axis ``Mesh``, ``jax.shard_map``, placements split along the axis, the scene
+  replicated, no communication), in pieces of 2,048 placements per device. Every placement is solved by
+  the same operations as on one device, so results are bit-identical. Used whenever there are several
+  local devices (``use_multi_device``). Pieces, because larger device slices (~4,000 placements and up)
+  hung the XLA CPU runtime on two forced host CPU devices (jaxlib 0.10.2). The GPU path has not been run
+  here (no GPU was lent to this project).
 - Many machines: ``run_chunks_on_dask`` submits one task per missing chunk to a Dask distributed
   scheduler. Each task recomputes its chunk from the spec and writes ``DIR/chunks/chunk_K.npz`` itself
   (atomically: a temporary file, then a rename), so DIR must be a directory that every worker sees at the
@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 from pathlib import Path
 
@@ -29,34 +30,57 @@ def local_devices() -> list:
 
 
 def use_multi_device() -> bool:
-    """Split chunks over the local devices: when there are several and they are accelerators, or when
-    ``AFC_JAX_MULTI_DEVICE=1`` (``0`` turns it off)."""
-    flag = os.environ.get("AFC_JAX_MULTI_DEVICE")
-    if flag is not None:
-        return flag == "1" and len(local_devices()) > 1
-    return len(local_devices()) > 1 and jax.default_backend() != "cpu"
+    """Shard chunks over the local devices whenever there are several (GPUs, or host CPU devices made
+    with ``XLA_FLAGS=--xla_force_host_platform_device_count=N``); ``AFC_JAX_MULTI_DEVICE=0`` turns it
+    off."""
+    return os.environ.get("AFC_JAX_MULTI_DEVICE", "1") != "0" and len(local_devices()) > 1
 
 
-def solve_sharded(base, radii, values, axes, careful=False, devices: int | None = None) -> dict:
-    """``_solve_chunk`` with the chunk's placements split over ``devices`` local devices (default all):
-    each device gets one contiguous slice, solved by its own jitted call, all devices at once (one host
-    thread per device). Results are concatenated back in order."""
-    from concurrent.futures import ThreadPoolExecutor
+@functools.lru_cache(maxsize=None)
+def _sharded_solver(devs: tuple, axes, careful: bool):
+    """The chunk solver as one ``jax.shard_map`` over a one-axis mesh of ``devs``: placements split along
+    the mesh axis, the scene and radii replicated, no communication."""
+    from jax.sharding import Mesh, PartitionSpec
 
-    from .sweep import _solve_chunk
+    from .sweep import _solve_chunk_impl
 
-    devs = local_devices()[: devices or len(local_devices())]
-    parts = np.array_split(np.arange(values.shape[0]), len(devs))
+    mesh = Mesh(np.array(devs), ("devices",))
+    body = functools.partial(_solve_chunk_impl, axes=axes, careful=careful)
+    fn = jax.shard_map(lambda b, r, v: body(b, r, v), mesh=mesh,
+                       in_specs=(PartitionSpec(), PartitionSpec(), PartitionSpec("devices")),
+                       out_specs=PartitionSpec("devices"), check_vma=False)
+    return mesh, jax.jit(fn)
 
-    def run(dev, idx):
-        if len(idx) == 0:
-            return None
-        b, r, v = jax.device_put((base, radii, values[idx]), dev)
-        return jax.device_get(_solve_chunk(b, r, v, axes, careful=careful))
 
-    with ThreadPoolExecutor(len(devs)) as pool:
-        outs = [o for o in pool.map(run, devs, parts) if o is not None]
-    return {k: np.concatenate([o[k] for o in outs]) for k in outs[0]}
+def solve_sharded(base, radii, values, axes, careful=False, devices: int | None = None,
+                  per_device: int | None = None) -> dict:
+    """``_solve_chunk`` with the chunk's placements sharded over ``devices`` local devices (default all)
+    with ``jax.sharding``: the chunk is cut into pieces of ``per_device`` placements per device (default
+    2048, or ``AFC_JAX_DEVICE_BATCH``; the last piece padded with its first placement, so one shape and
+    one compilation), each piece is one ``shard_map`` call over the device mesh. Every placement is
+    solved by the same operations as on one device, so results are bit-identical.
+
+    Why pieces: on two forced host CPU devices (jaxlib 0.10.2) a device slice of about 4,000
+    placements or more hung the XLA CPU runtime within a few chunks (with shard_map and with one thread
+    per device alike), while slices of 2,048 ran 110,592-placement sweeps to the end every time.
+    """
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    devs = tuple(local_devices()[: devices or len(local_devices())])
+    step = int(per_device or os.environ.get("AFC_JAX_DEVICE_BATCH", "2048"))
+    mesh, fn = _sharded_solver(devs, axes, bool(careful))
+    P = values.shape[0]
+    piece = step * len(devs)
+    pieces = -(-P // piece)
+    padded = np.concatenate([values, np.repeat(values[:1], pieces * piece - P, axis=0)], axis=0)
+    rep = NamedSharding(mesh, PartitionSpec())
+    split = NamedSharding(mesh, PartitionSpec("devices"))
+    b, r = jax.device_put((base, radii), rep)
+    outs = []
+    for k in range(pieces):
+        v = jax.device_put(padded[k * piece:(k + 1) * piece], split)
+        outs.append(jax.device_get(fn(b, r, v)))
+    return {key: np.concatenate([o[key] for o in outs])[:P] for key in outs[0]}
 
 
 def _dask_task(spec: dict, out: str, k: int, size: int) -> int:

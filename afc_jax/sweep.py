@@ -155,9 +155,8 @@ _solve_chunk = jax.jit(_solve_chunk_impl, static_argnames=("axes", "careful"))
 
 
 def _solve(base, radii, vals, axes, careful=False):
-    """One chunk on one device, or split over the local devices when there are several accelerators (or
-    ``AFC_JAX_MULTI_DEVICE=1``). Several *CPU* devices are not used: running on two host CPU devices at
-    once hung the XLA CPU runtime here (jaxlib 0.10.2), with shard_map and with one thread per device."""
+    """One chunk on one device, or sharded over the local devices when there are several
+    (``afc_jax.distributed.solve_sharded``; ``AFC_JAX_MULTI_DEVICE=0`` turns that off)."""
     from .distributed import use_multi_device
 
     if use_multi_device():

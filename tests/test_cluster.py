@@ -1,4 +1,4 @@
-"""Scale-out: a sweep with two host CPU devices present, and on a local Dask cluster with a worker killed
+"""Scale-out: a sweep sharded over two host CPU devices, and on a local Dask cluster with a worker killed
 midway, gives exactly the one-machine result."""
 
 import json
@@ -34,17 +34,21 @@ def reference(tmp_path_factory):
     return out
 
 
-def test_two_host_cpu_devices_fall_back_to_one_and_are_identical(reference, tmp_path):
-    """Two forced host CPU devices: the sweep uses one of them (running on both at once hung XLA's CPU
-    runtime here) and gives the one-device result."""
+def test_two_host_cpu_devices_shard_the_sweep_and_are_identical(reference, tmp_path):
+    """Two forced host CPU devices: every chunk is sharded over both (jax.sharding, in pieces of 999
+    placements per device here, so the last piece of each chunk is padded) and the result equals the
+    one-device run bit for bit."""
     path = tmp_path / "spec.json"
     path.write_text(json.dumps(SPEC))
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
-    code = ("import sys, jax, afc_jax, json; from afc_jax.sweep import run_sweep; "
-            "from afc_jax.distributed import use_multi_device; "
-            "assert len(jax.local_devices()) == 2 and not use_multi_device(); "
-            f"run_sweep(json.load(open({str(path)!r})), {str(tmp_path / 'out')!r}, memory_mb=120, samples_out=0)")
-    subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600)
+    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "AFC_JAX_DEVICE_BATCH": "999"}
+    env.pop("AFC_JAX_MULTI_DEVICE", None)
+    code = ("import sys, jax, afc_jax, json; from afc_jax.sweep import run_sweep; import afc_jax.distributed as d; "
+            "assert len(jax.local_devices()) == 2 and d.use_multi_device(); calls = []; orig = d.solve_sharded; "
+            "d.solve_sharded = lambda *a, **k: (calls.append(a[2].shape[0]), orig(*a, **k))[1]; "
+            f"run_sweep(json.load(open({str(path)!r})), {str(tmp_path / 'out')!r}, memory_mb=120, samples_out=0); "
+            "assert len(calls) >= 2, calls; print('sharded chunks', calls)")
+    r = subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600, capture_output=True, text=True)
+    assert "sharded chunks" in r.stdout
     same(reference, tmp_path / "out")
 
 

@@ -80,13 +80,13 @@ def fig7(results: dict, path, title: str = "") -> None:
         row[0].plot(t, (tr[:, 4] - y0) * 1e3, "--", color="#fd8d3c", label="desired y")
         row[0].plot(t, (tr[:, 2] - y0) * 1e3, "-", color="#e6550d", label="p_G y")
         row[0].set_ylabel("mass centre [mm]")
-        row[0].set_title(f"{label}: mass centre (max error {res['summary']['max_tracking_error_mm']:.2f} mm)", fontsize=9)
+        row[0].set_title(f"{label}: mass centre, max error {res['summary']['max_tracking_error_mm']:.3g} mm", fontsize=8)
         row[0].legend(fontsize=7, ncol=2)
         row[1].plot(t, tr[:, 5], "-", color="#3182bd", label="theta_1 (left)")
         row[1].plot(t, tr[:, 6], "--", color="#e6550d", label="theta_2 (right)")
         row[1].set_ylabel("rotation [deg]")
-        row[1].set_title(f"{label}: rotation angles (max |theta_1 - theta_2| "
-                         f"{res['summary']['max_relative_rotation_deg']:.2f} deg)", fontsize=9)
+        row[1].set_title(f"{label}: angles, max |theta_1 - theta_2| "
+                         f"{res['summary']['max_relative_rotation_deg']:.3g} deg", fontsize=8)
         row[1].legend(fontsize=7)
         lim = max(5.0, float(np.abs(tr[:, 5:7]).max()) * 1.1)
         row[1].set_ylim(-lim, lim) if lim < 200 else row[1].set_yscale("symlog")
