@@ -46,7 +46,7 @@ def _sharded_solver(devs: tuple, axes, careful: bool):
 
     mesh = Mesh(np.array(devs), ("devices",))
     body = functools.partial(_solve_chunk_impl, axes=axes, careful=careful)
-    fn = jax.shard_map(lambda b, r, v: body(b, r, v), mesh=mesh,
+    fn = jax.shard_map(body, mesh=mesh,
                        in_specs=(PartitionSpec(), PartitionSpec(), PartitionSpec("devices")),
                        out_specs=PartitionSpec("devices"), check_vma=False)
     return mesh, jax.jit(fn)

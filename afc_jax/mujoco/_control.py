@@ -48,14 +48,15 @@ def internal_force(scene: SceneBatch) -> tuple[np.ndarray, np.ndarray]:
     relative interior of the cone of internal forces. Returns (f_C (K, 2) world-frame forces of the
     fingers then the object contacts, loaded (K,) bool: contact carries force).
     """
-    G0 = build_DB(scene).T @ build_V(scene)  # (qm, K h)
+    V = build_V(scene)
+    G0 = build_DB(scene).T @ V  # (qm, K h)
     N = G0.shape[1]
     G = jnp.concatenate([jnp.broadcast_to(G0, (N,) + G0.shape), jnp.eye(N)[:, None, :]], axis=1)
     t = jnp.concatenate([jnp.zeros((N, G0.shape[0])), jnp.ones((N, 1))], axis=1)
     res = solve_lp(G, t)
     ok = np.asarray(res.status) == OPTIMAL
     lam = np.asarray(res.lam)[ok].sum(axis=0) if ok.any() else np.zeros(N)
-    f = (np.asarray(build_V(scene)) @ lam).reshape(-1, 2)
+    f = (np.asarray(V) @ lam).reshape(-1, 2)
     loaded = np.linalg.norm(f, axis=1) > 1e-9 * max(1.0, float(np.abs(f).max(initial=0.0)))
     return f, loaded
 
@@ -133,7 +134,6 @@ class Eq21Controller:
         self.phi0 = [sum(data.qpos[a] for a in adr) for adr in self.qadr]
         self.squeeze = squeeze
         self.theta0 = np.array([data.qpos[a] for a in self.obj_rot])
-        self.q0 = [np.array([data.qpos[a] for a in adr]) for adr in self.qadr]
         self.feedback = feedback
         self.tips0 = self._tips(data)
         self.positions0 = np.array([data.xipos[b][:2] for b in self.obj_bodies])
@@ -166,14 +166,13 @@ class Eq21Controller:
         ca, cb = a.mean(0), b.mean(0)
         H = (a - ca).T @ (b - cb)
         theta = math.atan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1])
-        R = np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
-        return theta, cb - R @ ca
+        return theta, cb - _rotation(theta) @ ca
 
-    def geometry(self, data, feedback: str | None = None) -> dict:
-        """Object positions and rotations, contact points and normals. ``feedback="state"``: the
-        cylinders' true poses (MuJoCo's state); ``"kinematic"``: the poses implied by the fingertips
-        (:meth:`rigid_fit` applied to the start poses), which is all a hand without object sensing
-        knows and how the paper computed the mass centre."""
+    def geometry(self, data, feedback: str | None = None, fit: tuple | None = None) -> dict:
+        """Object positions and rotations, contact points and normals, fingertip centres. ``feedback="state"``:
+        the cylinders' true poses (MuJoCo's state); ``"kinematic"``: the poses implied by the fingertips
+        (:meth:`rigid_fit` applied to the start poses, or ``fit`` when given), which is all a hand
+        without object sensing knows and how the paper computed the mass centre."""
         feedback = feedback or self.feedback
         tips = self._tips(data)
         m = len(self.obj_bodies)
@@ -181,9 +180,8 @@ class Eq21Controller:
             pos = np.array([data.xipos[b][:2] for b in self.obj_bodies])
             theta = np.array([data.qpos[a] for a in self.obj_rot]) - self.theta0
         else:
-            th, tr = self.rigid_fit(data)
-            R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
-            pos = self.positions0 @ R.T + tr
+            th, tr = fit if fit is not None else self.rigid_fit(data)
+            pos = self.positions0 @ _rotation(th).T + tr
             theta = np.full(m, th)
         u = tips - pos[self.finger_objects]
         u /= np.linalg.norm(u, axis=1, keepdims=True)
@@ -193,7 +191,7 @@ class Eq21Controller:
         cpts = pos[:-1] + CYLINDER_RADIUS * v
         return {"positions": pos, "points": pts, "normals": -u, "contact_points": cpts, "contact_normals": -v,
                 "contact_objects": np.stack([np.arange(m - 1), np.arange(1, m)], axis=1).astype(np.int32),
-                "theta": theta}
+                "theta": theta, "tips": tips}
 
     def scene(self, geo, mu_scale: float = 1.0) -> SceneBatch:
         cfg = self.grasp.config
@@ -219,7 +217,8 @@ class Eq21Controller:
     # ------------------------------------------------------------------------------------ eq (21)
     def torques(self, data, p_Gd) -> np.ndarray:
         """Joint torques (n_fingers, 3): eq (21), the shape term and the tip-orientation hold."""
-        geo = self.geometry(data)
+        fit = self.rigid_fit(data)
+        geo = self.geometry(data, fit=fit)
         DCB_DG = np.asarray(group_to_contacts(self.scene(geo)))
         p_G = self.mass_centre(geo)
         theta_G = float(geo["theta"].mean())
@@ -227,17 +226,15 @@ class Eq21Controller:
         dx = (DCB_DG @ err).reshape(-1, 2)
         DC = self.contact_jacobians(data, geo["points"])
         nrm = geo["normals"]
+        if self.shape_stiffness:  # each fingertip's residual from the fitted rigid motion
+            resid = self.tips0 @ _rotation(fit[0]).T + fit[1] - geo["tips"]
+            jacp = np.zeros((3, self.model.nv))
         tau = np.zeros((len(DC), 3))
         for j, J in enumerate(DC):
             f_bias = self.bias_local[j, 0] * nrm[j] + self.bias_local[j, 1] * _perp(nrm[j])
             tau[j] = (self.k_joint / self.l2[j]) * (J.T @ dx[j]) + J.T @ f_bias
             tau[j] += self.tip_hold_torque(data, j)
-        if self.shape_stiffness:
-            th, tr = self.rigid_fit(data)
-            R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
-            resid = self.tips0 @ R.T + tr - self._tips(data)
-            jacp = np.zeros((3, self.model.nv))
-            for j in range(len(DC)):
+            if self.shape_stiffness:
                 self.mujoco.mj_jac(self.model, data, jacp, None, data.geom_xpos[self.tips[j]], self.tip_bodies[j])
                 Jc = jacp[:2, self.dofs[j]]
                 tau[j] += self.shape_stiffness * (self.k_joint / self.l2[j]) * (Jc.T @ resid[j])
@@ -275,6 +272,10 @@ def nominal_geometry(grasp: Grasp) -> dict:
             "contact_points": (pos[:-1] + pos[1:]) / 2, "contact_normals": -v,
             "contact_objects": np.stack([np.arange(m - 1), np.arange(1, m)], axis=1).astype(np.int32),
             "theta": np.zeros(m)}
+
+
+def _rotation(theta: float) -> np.ndarray:
+    return np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
 
 
 def _perp(v):

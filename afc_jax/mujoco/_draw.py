@@ -12,12 +12,13 @@ from ._model import CYLINDER_RADIUS, LINKS
 def draw_frame(ax, result: dict, k: int, *, title: str | None = None) -> None:
     """Draw recorded frame ``k`` of a :func:`run_experiment` result: cylinders (with a radius line that
     shows each one's rotation), finger links and tips, the mass centre and its desired position."""
+    from matplotlib.patches import Circle
+
     fr = result["frames"][k]
     grasp, lay = result["grasp"], result["layout"]
     cfg = grasp.config
     for i, (p, th) in enumerate(zip(fr["positions"], fr["theta"])):
-        ax.add_patch(__import__("matplotlib.patches", fromlist=["Circle"]).Circle(
-            p, CYLINDER_RADIUS, fc=("#9ecae1", "#fdae6b")[i % 2], ec="k", lw=0.8))
+        ax.add_patch(Circle(p, CYLINDER_RADIUS, fc=("#9ecae1", "#fdae6b")[i % 2], ec="k", lw=0.8))
         ax.plot([p[0], p[0] + CYLINDER_RADIUS * math.cos(th)], [p[1], p[1] + CYLINDER_RADIUS * math.sin(th)], "k-", lw=1)
     q = np.asarray(fr["q"]).reshape(-1, 3)
     for j, (b, qj) in enumerate(zip(lay["bases"], q)):
@@ -30,8 +31,7 @@ def draw_frame(ax, result: dict, k: int, *, title: str | None = None) -> None:
         parked = not grasp.fingers[j].touching
         ax.plot(pts[:, 0], pts[:, 1], "-", color="0.6" if parked else "0.25", lw=3, solid_capstyle="round")
         ax.plot(pts[:-1, 0], pts[:-1, 1], "o", color="0.1", ms=3)
-        ax.add_patch(__import__("matplotlib.patches", fromlist=["Circle"]).Circle(
-            pts[-1], cfg.tip_radius, fc="0.6" if parked else "#e34a33", ec="k", lw=0.5))
+        ax.add_patch(Circle(pts[-1], cfg.tip_radius, fc="0.6" if parked else "#e34a33", ec="k", lw=0.5))
     row = result["trajectory"][k]
     ax.plot(row[1], row[2], "k+", ms=8)
     ax.plot(row[3], row[4], "x", color="#31a354", ms=6)

@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from ..analysis import analyse
-from ._control import Eq21Controller
+from ._control import MNM_PER_DEG, Eq21Controller
 from ._model import CYLINDER_RADIUS, ExperimentConfig, FingerPlacement, Grasp, layout, make_model
 from ._scene import scene_from_mujoco
 
@@ -88,12 +88,10 @@ def run_experiment(grasp: Grasp, *, duration: float = 2 * HALF_PERIOD, settle: f
     dt = model.opt.timestep
     p0 = ctl.mass_centre(ctl.geometry(data))  # the desired mass centre, as the controller sees it
     wall0 = time.perf_counter()
-    step = 0
-    for _ in range(int(round(settle / dt))):
-        if step % control_every == 0:
+    for k in range(int(round(settle / dt))):
+        if k % control_every == 0:
             ctl.apply(data, p0)
         mujoco.mj_step(model, data)
-        step += 1
     pG0_ctl = ctl.mass_centre(ctl.geometry(data))  # the desired path starts where the controller sees p_G
     geo = ctl.geometry(data, "state")
     pG0 = ctl.mass_centre(geo)
@@ -156,7 +154,7 @@ def run_experiment(grasp: Grasp, *, duration: float = 2 * HALF_PERIOD, settle: f
         "timestep_s": dt,
         "sim_wall_s": sim_wall,
         "total_wall_s": time.perf_counter() - wall0,
-        "controller": {"gain_mnm_per_deg": ctl.k_joint / (1e-3 * 180 / math.pi),
+        "controller": {"gain_mnm_per_deg": ctl.k_joint / MNM_PER_DEG,
                        "gain_nm_per_rad": ctl.k_joint,
                        "cartesian_stiffness_n_per_m": (ctl.k_joint / ctl.l2).tolist(),
                        "l2_m2": ctl.l2.tolist(),
