@@ -36,6 +36,18 @@ def use_multi_device() -> bool:
     return os.environ.get("AFC_JAX_MULTI_DEVICE", "1") != "0" and len(local_devices()) > 1
 
 
+def device_batch() -> int:
+    """Placements per device per sharded call: ``AFC_JAX_DEVICE_BATCH`` (a positive integer), else 2048."""
+    text = os.environ.get("AFC_JAX_DEVICE_BATCH", "2048")
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"AFC_JAX_DEVICE_BATCH: must be a positive integer (placements per device), got {text!r}")
+    return value
+
+
 @functools.lru_cache(maxsize=None)
 def _sharded_solver(devs: tuple, axes, careful: bool):
     """The chunk solver as one ``jax.shard_map`` over a one-axis mesh of ``devs``: placements split along
@@ -67,7 +79,7 @@ def solve_sharded(base, radii, values, axes, careful=False, devices: int | None 
     from jax.sharding import NamedSharding, PartitionSpec
 
     devs = tuple(local_devices()[: devices or len(local_devices())])
-    step = int(per_device or os.environ.get("AFC_JAX_DEVICE_BATCH", "2048"))
+    step = per_device or device_batch()
     mesh, fn = _sharded_solver(devs, axes, bool(careful))
     P = values.shape[0]
     piece = step * len(devs)

@@ -52,6 +52,17 @@ def test_two_host_cpu_devices_shard_the_sweep_and_are_identical(reference, tmp_p
     same(reference, tmp_path / "out")
 
 
+def test_device_batch_must_be_a_positive_integer(monkeypatch):
+    from afc_jax.distributed import device_batch
+
+    monkeypatch.setenv("AFC_JAX_DEVICE_BATCH", "999")
+    assert device_batch() == 999
+    for bad in ("0", "-5", "lots", "2.5"):
+        monkeypatch.setenv("AFC_JAX_DEVICE_BATCH", bad)
+        with pytest.raises(ValueError, match=r"AFC_JAX_DEVICE_BATCH: must be a positive integer.*" + bad):
+            device_batch()
+
+
 def test_dask_cluster_with_a_worker_killed(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
