@@ -16,7 +16,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from ._grasp import _mass_blocks, build_DB, build_DG, build_DO, build_MB, build_MB_inv, build_V, sizes
+from ._grasp import (_mass_blocks, build_DB, build_DG, build_DO, build_MB, build_MB_inv, build_V, normalise, scales,
+                     sizes)
+from ._linalg import rank
 from ._lp import INFEASIBLE, OPTIMAL, lp_solve
 from ._scene import SceneBatch
 
@@ -62,7 +64,9 @@ class AFCResult(eqx.Module):
     ``*_holds``: every program of that kind is feasible. ``*_decided``: the verdict is certain (all
     programs converged, or one was proven infeasible); an undecided verdict must not be used.
     ``z_first`` (B, M, 2q) and ``z_second`` (B, 2q) are the optimal values (+inf when infeasible),
-    ``status_*`` the LP result codes, ``quality_*`` the measure Q = 1 / max_e z(e) (0 when the kind fails).
+    ``status_*`` the LP result codes, ``quality_*`` the measure Q = 1 / max_e z(e) (0 when the kind fails),
+    in the scene's units. ``quality_*_unitless`` is the same measure in the scene's own units (mean object
+    mass 1, radius of gyration 1, see :func:`afc_jax.scales`): invariant under any change of units.
     """
 
     first_per_object: Bool[Array, "B M"]
@@ -74,6 +78,8 @@ class AFCResult(eqx.Module):
     quality_first_per_object: Float[Array, "B M"]
     quality_first: Float[Array, " B"]
     quality_second: Float[Array, " B"]
+    quality_first_unitless: Float[Array, " B"]
+    quality_second_unitless: Float[Array, " B"]
     z_first: Float[Array, "B M 2q"]
     z_second: Float[Array, "B 2q"]
     status_first: Int[Array, "B M 2q"]
@@ -83,12 +89,11 @@ class AFCResult(eqx.Module):
     iterations: Int[Array, " B"]
 
 
-def _rank(D: Float[Array, "B r c"], rtol: float) -> Int[Array, " B"]:
-    if D.shape[1] == 0 or D.shape[2] == 0:
-        return jnp.zeros(D.shape[0], jnp.int32)
-    s = jnp.linalg.svd(D, compute_uv=False)
-    top = jnp.max(s, axis=1, keepdims=True)
-    return jnp.sum(s > rtol * jnp.maximum(top, 1e-300), axis=1).astype(jnp.int32)
+def unit_factors(q: int, d: int, mass, length):
+    """Per direction (2q), the factor that turns a program value of the normalised scene into the scene's
+    units: the mean mass for the d translational directions, mass x length for the rotational ones."""
+    k = jnp.arange(2 * q) % q
+    return jnp.where(k[None, :] < d, mass[:, None], (mass * length)[:, None])  # (B, 2q)
 
 
 def afc_from_lp(status, value, object_mask) -> dict:
@@ -121,7 +126,10 @@ def afc_from_lp(status, value, object_mask) -> dict:
 
 def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9,
                        careful: bool = False) -> AFCResult:
-    """Traceable body of :func:`analyse_batch`."""
+    """Traceable body of :func:`analyse_batch`. The programs are solved for the normalised scene
+    (:func:`afc_jax.normalise`), so verdicts do not depend on units or position."""
+    exact = jax.vmap(scales)(batch)
+    batch, sc = jax.vmap(normalise)(batch)
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
@@ -129,10 +137,15 @@ def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_r
     status, value, _, it = lp_solve(Gb, t.reshape(-1, R), chunk=lp_chunk, careful=careful)
     status = status.reshape(B, M1, nd)
     value = value.reshape(B, M1, nd)
+    value = value * unit_factors(nd // 2, batch.dim, sc.mass, sc.length)[:, None, :]  # exact: powers of two
     out = afc_from_lp(status, value, batch.object_mask)
+    unitless = afc_from_lp(status, value / unit_factors(nd // 2, batch.dim, exact.mass, exact.length)[:, None, :],
+                           batch.object_mask)
     out["quality_first_per_object"] = jnp.where(batch.object_mask, out["quality_first_per_object"], 0.0)
-    rank_DB = _rank(jax.vmap(build_DB)(batch), rank_rtol)
-    rank_DO = _rank(jax.vmap(build_DO)(batch), rank_rtol)
+    out["quality_first_unitless"] = unitless["quality_first"]
+    out["quality_second_unitless"] = unitless["quality_second"]
+    rank_DB = rank(jax.vmap(build_DB)(batch), rank_rtol)
+    rank_DO = rank(jax.vmap(build_DO)(batch), rank_rtol)
     iters = jnp.sum(it.reshape(B, -1), axis=1).astype(jnp.int32)
     return AFCResult(**out, rank_DB=rank_DB, rank_DO=rank_DO, iterations=iters)
 

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ._contacts import cone_edges, point_jacobian
+from ._linalg import inv_sym3
 from ._scene import SceneBatch
 
 
@@ -89,9 +90,21 @@ def build_MB(scene: SceneBatch) -> Float[Array, "Mq Mq"]:
     return _block_diag(_mass_blocks(scene))
 
 
+def _mass_blocks_inv(scene: SceneBatch) -> Float[Array, "M q q"]:
+    """Inverse of each object's block, in closed form (1/m_i I and H_i^{-1}): no LAPACK call."""
+    q, _, _ = sizes(scene)
+    d = scene.dim
+    M = scene.masses.shape[0]
+    dt = scene.masses.dtype
+    blk = jnp.zeros((M, q, q), dt)
+    blk = blk.at[:, :d, :d].set((1.0 / scene.masses)[:, None, None] * jnp.eye(d, dtype=dt))
+    Hinv = 1.0 / scene.inertias if d == 2 else inv_sym3(scene.inertias)
+    return blk.at[:, d:, d:].set(Hinv)
+
+
 def build_MB_inv(scene: SceneBatch) -> Float[Array, "Mq Mq"]:
     """M_B^{-1}, block by block."""
-    return _block_diag(jnp.linalg.inv(_mass_blocks(scene)))
+    return _block_diag(_mass_blocks_inv(scene))
 
 
 def build_A(scene: SceneBatch) -> Float[Array, "Cc Kc"]:
@@ -116,6 +129,53 @@ def build_DG(scene: SceneBatch) -> Float[Array, "Mq q"]:
                            (D.shape[0], k, q))
     blk = jnp.concatenate([D, low], axis=1) * scene.object_mask[:, None, None]
     return blk.reshape(-1, q)
+
+
+class Scales(eqx.Module):
+    """Characteristic scales of a scene: its group mass centre ``p_G``, mean object mass ``mass`` and the
+    group's radius of gyration about p_G ``length`` (L^2 = (sum_i m_i |p_i - p_G|^2 + sum_i J_i) / sum_i m_i,
+    J_i the object's polar moment: I_i in 2D, trace(H_i)/2 in 3D). All three are invariant under
+    relabelling, and move and scale with the scene under rigid motions and changes of units."""
+
+    centre: Float[Array, "*b d"]
+    mass: Float[Array, "*b"]
+    length: Float[Array, "*b"]
+
+
+def scales(scene: SceneBatch) -> Scales:
+    """The :class:`Scales` of one (unbatched) scene."""
+    mask = scene.object_mask.astype(scene.masses.dtype)
+    w = scene.masses * mask
+    total = jnp.sum(w)
+    pG = jnp.sum(w[:, None] * scene.positions, axis=0) / total
+    J = scene.inertias[:, 0, 0] if scene.dim == 2 else 0.5 * jnp.trace(scene.inertias, axis1=1, axis2=2)
+    L2 = (jnp.sum(w * jnp.sum((scene.positions - pG) ** 2, axis=1)) + jnp.sum(J * mask)) / total
+    return Scales(pG, total / jnp.sum(mask), jnp.sqrt(L2))
+
+
+def _pow2(x):
+    return jnp.exp2(jnp.round(jnp.log2(x)))
+
+
+def normalise(scene: SceneBatch) -> tuple[SceneBatch, Scales]:
+    """The scene in units of its own size: lengths divided by a power of two near L, masses by a power of
+    two near the mean mass (inertias by both), so that every program is well scaled whatever units the
+    scene was written in. Powers of two make the change exact in binary floating point: no rounding
+    is introduced, and the verdicts are exactly those of the scene (each program's right-hand side is
+    multiplied by a positive factor, see ``docs/model.md``). Returns the scene and the power-of-two
+    :class:`Scales` used (``centre`` is p_G, not subtracted: the builders only use differences)."""
+    sc = scales(scene)
+    mass, length = _pow2(sc.mass), _pow2(sc.length)
+    inside = scene.object_mask
+    one = jnp.ones((), scene.masses.dtype)
+    masses = jnp.where(inside, scene.masses / mass, one)
+    k = 1 if scene.dim == 2 else 3
+    inertias = jnp.where(inside[:, None, None], scene.inertias / (mass * length ** 2),
+                         jnp.eye(k, dtype=scene.inertias.dtype))
+    out = eqx.tree_at(lambda s: (s.positions, s.masses, s.inertias, s.finger_points, s.contact_points), scene,
+                      (scene.positions / length, masses, inertias, scene.finger_points / length,
+                       scene.contact_points / length))
+    return out, Scales(sc.centre, mass, length)
 
 
 class GraspMatrices(eqx.Module):

@@ -34,7 +34,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._afc import lp_programs
+from ._afc import lp_programs, unit_factors
+from ._grasp import normalise
+from ._linalg import solve
 from ._lp import OPTIMAL, lp_solve
 from ._scene import SceneBatch
 
@@ -49,7 +51,7 @@ def _duals(G, basis):
     cols = jnp.take_along_axis(G, jnp.clip(basis, 0, N - 1)[:, None, :], axis=2)  # (P, R, R): column r
     eye = jnp.broadcast_to(jnp.eye(R, dtype=G.dtype), (P, R, R))
     Bm = jnp.where(structural[:, None, :], cols, eye)
-    return jnp.linalg.solve(jnp.swapaxes(Bm, 1, 2), structural.astype(G.dtype)[:, :, None])[:, :, 0]
+    return solve(jnp.swapaxes(Bm, 1, 2), structural.astype(G.dtype))
 
 
 def lp_values(G: Float[Array, "P R N"], t: Float[Array, "P R"]):
@@ -87,9 +89,12 @@ class Quality(eqx.Module):
 
 
 def _program_values(batch: SceneBatch, tau):
-    G, t = jax.vmap(lp_programs)(_unit_normals(batch))  # (B, M+1, R, N), (B, M+1, 2q, R)
+    """Program values z (B, M+1, 2q) in the scene's units, solved for the normalised scene."""
+    nb, sc = jax.vmap(normalise)(_unit_normals(batch))
+    G, t = jax.vmap(lp_programs)(nb)  # (B, M+1, R, N), (B, M+1, 2q, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
+    factor = unit_factors(nd // 2, batch.dim, sc.mass, sc.length)  # (B, 2q)
     Gb = jnp.broadcast_to(G[:, :, None], (B, M1, nd, R, N)).reshape(-1, R, N)
     if tau is not None:
         # slack only on the acceleration rows (q rows of object i; all Mq rows of the second kind): the
@@ -99,12 +104,13 @@ def _program_values(batch: SceneBatch, tau):
         rows = jnp.arange(R)
         target = jnp.where(jnp.arange(M1)[:, None] < M, rows[None, :] < q, rows[None, :] < q * M)  # (M+1, R)
         tau_b = jnp.broadcast_to(jnp.asarray(tau, G.dtype), (B,))  # one tau for all, or one per scene
+        tau_p = tau_b[:, None] * factor  # tau in the normalised programs' units, per direction
         slack = target[:, :, None] * jnp.eye(R, dtype=G.dtype)  # (M+1, R, R)
-        slack = tau_b[:, None, None, None, None] * slack[None, :, None]
+        slack = tau_p[:, None, :, None, None] * slack[None, :, None]
         slack = jnp.broadcast_to(slack, (B, M1, nd, R, R)).reshape(-1, R, R)
         Gb = jnp.concatenate([Gb, slack, -slack], axis=2)
     z, ok = lp_values(Gb, t.reshape(-1, R))
-    return z.reshape(B, M1, nd), ok.reshape(B, M1, nd)
+    return z.reshape(B, M1, nd) * factor[:, None, :], ok.reshape(B, M1, nd)
 
 
 def quality(batch: SceneBatch, tau: float | Float[Array, ""] | None = None,

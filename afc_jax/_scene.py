@@ -7,6 +7,7 @@ Validation is host-side and plain Python (it must name the field that is wrong);
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -90,20 +91,45 @@ def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+# Magnitudes afc-jax accepts: every number of a scene within [-MAX, MAX], masses and inertias at least
+# MIN_POSITIVE. Beyond these the products formed by the programs (mass x length^2, ...) leave float64.
+MAX_MAGNITUDE = 1e100
+MIN_POSITIVE = 1e-100
+
+
 def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) -> float:
-    if type(x) is float and math.isfinite(x) and (x > 0 if positive else (x >= 0 if nonneg else True)):
+    if (type(x) is float and math.isfinite(x) and abs(x) <= MAX_MAGNITUDE
+            and (x >= MIN_POSITIVE if positive else (x >= 0 if nonneg else True))):
         return x  # fast path
     where = where + suffix
     if not _is_number(x):
         raise SceneError(where, f"must be a number, got {_show(x)}")
-    v = float(x)
+    try:
+        v = float(x)
+    except OverflowError:
+        v = math.copysign(math.inf, x)
     if not math.isfinite(v):
         raise SceneError(where, f"must be finite, got {v}")
     if positive and not v > 0:
         raise SceneError(where, f"must be positive, got {v}")
     if nonneg and v < 0:
         raise SceneError(where, f"must be >= 0, got {v}")
+    if abs(v) > MAX_MAGNITUDE:
+        raise SceneError(where, f"magnitude {v:.3g} is outside what afc-jax solves in float64 "
+                                f"(|x| <= {MAX_MAGNITUDE:g}): express the scene in other units")
+    if positive and v < MIN_POSITIVE:
+        raise SceneError(where, f"{v:.3g} is too small for float64 products (>= {MIN_POSITIVE:g}): "
+                                "express the scene in other units")
     return v
+
+
+def _check_keys(d: dict, allowed: tuple[str, ...], where: str) -> None:
+    """Unknown keys are errors (a misspelt key must not be read as 'absent'), with the closest valid name."""
+    for key in d:
+        if key not in allowed:
+            close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
+            hint = f"; did you mean `{close[0]}`?" if close else f"; valid fields: {', '.join(allowed)}"
+            raise SceneError(f"{where}.{key}" if where else str(key), f"unknown field{hint}")
 
 
 _NUM = (float, int)
@@ -112,9 +138,9 @@ _NUM = (float, int)
 def _vector(x, d: int, where: str, suffix: str = "") -> list[float]:
     if type(x) is list and len(x) == d:  # fast path: plain finite numbers
         try:
-            if all(type(c) in _NUM for c in x) and math.isfinite(math.fsum(x)):
+            if all(type(c) in _NUM for c in x) and math.isfinite(math.fsum(x)) and max(map(abs, x)) <= MAX_MAGNITUDE:
                 return x
-        except OverflowError:
+        except (OverflowError, ValueError):  # fsum of inf and -inf raises ValueError
             pass
     where = where + suffix
     if not isinstance(x, (list, tuple)):
@@ -185,23 +211,42 @@ def _inertia(x, dim: int, where: str) -> np.ndarray | float:
     return 0.5 * (H + H.T)
 
 
+MAX_SCENE_BYTES = 2**30  # memory for one scene's programs beyond which it is refused
+
+
+def program_bytes(dim: int, m: int, n: int, r: int, h: int) -> int:
+    """Memory of one scene's linear programs (float64 tableaux, eqs 13 and 15), about."""
+    q, c = (3, 2) if dim == 2 else (6, 3)
+    R = max(q + c * r, q * m)
+    N = max(1, (n + r) * h)
+    return 8 * 3 * (m + 1) * 2 * q * (R + 2) * (N + 1)
+
+
+SCENE_KEYS = ("dim", "friction_edges", "objects", "fingers", "object_contacts", "name", "comment")
+OBJECT_KEYS = ("position", "mass", "inertia", "radius", "name")
+FINGER_KEYS = ("object", "point", "normal", "mu", "name")
+CONTACT_KEYS = ("objects", "point", "normal", "mu")
+
+
 def parse_scene(data: Any) -> Scene:
     """Validate one scene in the note's JSON format (a dict) and return a :class:`Scene`.
 
     Raises :class:`SceneError` naming the field that is wrong. A dict of the form
     ``{"scene": {...}, ...}`` (as in the sample case files) is unwrapped.
     """
+    if isinstance(data, Scene):
+        return data
     if isinstance(data, dict) and "scene" in data and "objects" not in data:
         data = data["scene"]
     if not isinstance(data, dict):
-        raise SceneError("", f"a scene must be a JSON object, got {_show(data)}")
+        raise SceneError("", f"a scene must be a JSON object (a dict) or a Scene, got {_show(data)}")
+    _check_keys(data, SCENE_KEYS, "")
     dim = _get(data, "dim", "")
-    if dim not in (2, 3) or isinstance(dim, bool):
-        raise SceneError("dim", f"must be 2 or 3, got {_show(dim)}")
+    if type(dim) is not int or dim not in (2, 3):
+        raise SceneError("dim", f"must be the integer 2 or 3, got {_show(dim)}")
     h = data.get("friction_edges", 8)
-    if dim == 3:
-        if not (isinstance(h, int) and not isinstance(h, bool)) or h < 3:
-            raise SceneError("friction_edges", f"must be an integer >= 3, got {_show(h)}")
+    if type(h) is not int or not 3 <= h <= 64:  # checked in 2D too, where cones have their two exact edges
+        raise SceneError("friction_edges", f"must be an integer >= 3 (and <= 64), got {_show(h)}")
     objects = _list(_get(data, "objects", ""), "objects")
     if not objects:
         raise SceneError("objects", "a scene needs at least one object")
@@ -211,6 +256,7 @@ def parse_scene(data: Any) -> Scene:
         w = f"objects[{i}]"
         if not isinstance(o, dict):
             raise SceneError(w, f"must be a JSON object, got {_show(o)}")
+        _check_keys(o, OBJECT_KEYS, w)
         pos.append(_vector(_get(o, "position", w), dim, w, ".position"))
         mass.append(_number(_get(o, "mass", w), w, ".mass", positive=True))
         iner.append(_inertia(_get(o, "inertia", w), dim, w + ".inertia"))
@@ -225,6 +271,7 @@ def parse_scene(data: Any) -> Scene:
         w = f"fingers[{j}]"
         if not isinstance(f, dict):
             raise SceneError(w, f"must be a JSON object, got {_show(f)}")
+        _check_keys(f, FINGER_KEYS, w)
         fo.append(_index(_get(f, "object", w), m, w, ".object"))
         fp.append(_vector(_get(f, "point", w), dim, w, ".point"))
         fn.append(_unit(_get(f, "normal", w), dim, w, ".normal"))
@@ -235,6 +282,7 @@ def parse_scene(data: Any) -> Scene:
         w = f"object_contacts[{t}]"
         if not isinstance(c, dict):
             raise SceneError(w, f"must be a JSON object, got {_show(c)}")
+        _check_keys(c, CONTACT_KEYS, w)
         pair = _list(_get(c, "objects", w), f"{w}.objects")
         if len(pair) != 2:
             raise SceneError(f"{w}.objects", f"must list exactly 2 object indices, got {len(pair)}")
@@ -245,6 +293,11 @@ def parse_scene(data: Any) -> Scene:
         cp.append(_vector(_get(c, "point", w), dim, w, ".point"))
         cn.append(_unit(_get(c, "normal", w), dim, w, ".normal"))
         cm.append(_number(_get(c, "mu", w), w, ".mu", nonneg=True))
+    need = program_bytes(dim, m, len(fingers), len(contacts), int(h) if dim == 3 else 2)
+    if need > MAX_SCENE_BYTES:
+        raise SceneError("", f"too large to analyse: its {(m + 1) * (12 if dim == 3 else 6)} linear programs need "
+                             f"about {need / 2**30:.1f} GiB (limit {MAX_SCENE_BYTES / 2**30:.0f} GiB; m = {m} objects, "
+                             f"{len(fingers)} fingers, {len(contacts)} object contacts)")
     d = dim
     return Scene(
         dim=dim,

@@ -13,24 +13,31 @@ import jax
 import numpy as np
 
 from ._afc import AFCResult, analyse_batch
+from ._config import float64
 from ._lp import STATUS_NAMES
-from ._scene import Scene, group, pack
+from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes
 
 CHUNK_SCENES = 4096
 
 _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_per_object", "z_first", "status_first")
 
 
-def _chunk_size(n: int, chunk_scenes: int) -> int:
-    """Batch size for a group of n scenes: a power of two up to ``chunk_scenes`` (few shapes, little padding)."""
-    b = 16
-    while b < n and b < chunk_scenes:
+BATCH_BYTES = 2**29  # memory of the programs of one batch, about (a huge scene is solved alone)
+
+
+def _chunk_size(n: int, chunk_scenes: int, per_scene_bytes: int = 0) -> int:
+    """Batch size for a group of n scenes: a power of two up to ``chunk_scenes`` (few shapes, little
+    padding), and small enough that the batch's programs fit in BATCH_BYTES."""
+    cap = max(1, min(chunk_scenes, BATCH_BYTES // max(per_scene_bytes, 1)))
+    b = 16 if cap >= 16 else 1
+    while b < n and b < cap:
         b *= 2
-    return min(b, chunk_scenes)
+    return min(b, cap)
 
 
 _SUMMARY = ("first_per_object", "first_per_object_decided", "first_kind", "first_decided", "second_kind",
-            "second_decided", "quality_first_per_object", "quality_first", "quality_second", "rank_DB", "rank_DO")
+            "second_decided", "quality_first_per_object", "quality_first", "quality_second", "quality_first_unitless",
+            "quality_second_unitless", "rank_DB", "rank_DO")
 _DETAILS = ("z_first", "z_second", "status_first", "status_second", "iterations")
 
 
@@ -79,12 +86,14 @@ class Analyser:
     def _solve(self, idx: list[int], out: list, careful: bool) -> list[int]:
         """Answer ``scenes[idx]`` into ``out``; return the indices with an unfinished program."""
         unconverged = []
-        for (_, _, M, F, C), members in group([self.scenes[k] for k in idx]).items():
+        for (dim, h, M, F, C), members in group([self.scenes[k] for k in idx]).items():
             members = [idx[j] for j in members]
-            for start in range(0, len(members), self.chunk_scenes):
-                part = members[start:start + self.chunk_scenes]
+            per = program_bytes(dim, M, F, C, h)
+            step = _chunk_size(len(members), self.chunk_scenes, per)
+            for start in range(0, len(members), step):
+                part = members[start:start + step]
                 chunk = [self.scenes[k] for k in part]
-                chunk += [chunk[0]] * (_chunk_size(len(part), self.chunk_scenes) - len(part))  # same shape
+                chunk += [chunk[0]] * (_chunk_size(len(part), step, per) - len(part))  # same shape
                 res = jax.device_get(analyse_batch(pack(chunk, M=M, F=F, C=C), careful=careful))
                 for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
                     if out[k] is not None and row["undecided"] >= out[k]["undecided"]:
@@ -96,6 +105,7 @@ class Analyser:
                     self.progress(len(part))
         return unconverged
 
+    @float64
     def finish(self) -> list[dict]:
         out: list[dict | None] = [None] * len(self.scenes)
         retry = self._solve(list(range(len(self.scenes))), out, careful=False)
@@ -145,8 +155,10 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
     """JSON-ready verdicts for one scene (the ``afc-jax check --json`` record, without file/index)."""
     per_obj = [_verdict(h, d) for h, d in zip(row["first_per_object"], row["first_per_object_decided"])]
     first = {"holds": _verdict(row["first_kind"], row["first_decided"]), "per_object": per_obj,
-             "quality": row["quality_first"], "quality_per_object": row["quality_first_per_object"]}
-    second = {"holds": _verdict(row["second_kind"], row["second_decided"]), "quality": row["quality_second"]}
+             "quality": row["quality_first"], "quality_per_object": row["quality_first_per_object"],
+             "quality_unitless": row["quality_first_unitless"]}
+    second = {"holds": _verdict(row["second_kind"], row["second_decided"]), "quality": row["quality_second"],
+              "quality_unitless": row["quality_second_unitless"]}
     rank_DB, rank_DO = row["rank_DB"], row["rank_DO"]
     out = {"dim": scene.dim, "m": scene.m, "n": scene.n, "r": scene.r,
            "first_kind": first, "second_kind": second, "rank_DB": rank_DB, "rank_DO": rank_DO,
@@ -163,15 +175,26 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
     return out
 
 
-def analyse(scenes: Sequence[Scene], *, details: bool = False, chunk_scenes: int = CHUNK_SCENES,
+def analyse(scenes: Sequence[Scene | dict], *, details: bool = False, chunk_scenes: int = CHUNK_SCENES,
             progress: Callable[[int], None] | None = None) -> list[dict]:
-    """Verdicts for a list of validated scenes, as JSON-ready dicts (see :func:`report`)."""
+    """Verdicts for a list of scenes (:class:`Scene` objects or dicts in the scene format; a dict is
+    validated first and a bad one raises :class:`SceneError` naming its index and field), as JSON-ready
+    dicts (see :func:`report`)."""
+    scenes = [_as_scene(s, k) for k, s in enumerate(scenes)]
     rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress)
     return [report(s, r, details=details) for s, r in zip(scenes, rows)]
 
 
-def check(scene_json: dict, **kw) -> dict:
-    """Validate and analyse one scene given as a JSON dict (the note's format)."""
-    from ._scene import parse_scene
+def _as_scene(s, k: int) -> Scene:
+    if isinstance(s, Scene):
+        return s
+    try:
+        return parse_scene(s)
+    except SceneError as e:
+        raise SceneError(f"scenes[{k}].{e.field}" if e.field else f"scenes[{k}]", e.message) from None
 
-    return analyse([parse_scene(scene_json)], **kw)[0]
+
+def check(scene: Scene | dict, **kw) -> dict:
+    """Analyse one scene: a :class:`Scene` (e.g. from ``afc_jax.mujoco.scene_from_mujoco``) or a dict in the
+    scene format (validated; a bad one raises :class:`SceneError` naming the field)."""
+    return analyse([parse_scene(scene)], **kw)[0]

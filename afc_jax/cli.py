@@ -7,23 +7,7 @@ file that cannot be read (the other files are still answered).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-
-
-def _enable_compilation_cache() -> None:
-    """Persistent XLA cache (``$AFC_JAX_CACHE_DIR``, default ``~/.cache/afc-jax``; empty disables)."""
-    import jax
-
-    path = os.environ.get("AFC_JAX_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "afc-jax"))
-    if not path:
-        return
-    try:
-        os.makedirs(path, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
-    except Exception:  # a cache is an optimisation only
-        pass
 
 
 def _fmt_q(x: float) -> str:
@@ -97,12 +81,19 @@ def cmd_check(args) -> int:
 def cmd_sweep(args) -> int:
     import json as _json
 
+    from ._store import StoreBusy
     from .plot import draw_scene
-    from .sweep import SpecError, count_placements, load_spec, run_sweep
+    from .sweep import SpecError, check_size, count_placements, load_spec, run_sweep
+
+    if _invalid("sweep", [("--memory-mb", args.memory_mb > 0 and _finite(args.memory_mb), "must be a positive number"),
+                          ("--samples", args.samples >= 0, f"must be an integer >= 0, got {args.samples}")]):
+        return 2
 
     try:
-        spec = _json.loads(open(args.spec).read())
-        _, _, axes, samples, _ = load_spec(spec)
+        with open(args.spec, "rb") as fh:
+            spec = _json.loads(fh.read().decode("utf-8-sig"))
+        scene, _, axes, samples, _ = load_spec(spec)
+        check_size(scene, count_placements(axes, samples), args.yes)
     except (OSError, ValueError) as e:
         print(f"afc-jax sweep: {args.spec}: {e}", file=sys.stderr)
         return 2
@@ -114,7 +105,7 @@ def cmd_sweep(args) -> int:
         except ValueError:
             print(f"afc-jax sweep: --slice {item!r}: expected NAME=VALUE with a number", file=sys.stderr)
             return 2
-        if name not in [a[0] for a in axes[2:]]:
+        if name not in [a[0] for a in axes[2:]] or len(axes) < 3:
             print(f"afc-jax sweep: --slice {item!r}: {name!r} is not an axis after the first two of the spec",
                   file=sys.stderr)
             return 2
@@ -126,8 +117,8 @@ def cmd_sweep(args) -> int:
         bar = tqdm(total=total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
     try:
         summary = run_sweep(spec, args.out, memory_mb=args.memory_mb, samples_out=args.samples,
-                            progress=bar.update if bar else None, scheduler=args.scheduler)
-    except (SpecError, RuntimeError, OSError) as e:
+                            progress=bar.update if bar else None, scheduler=args.scheduler, confirm=args.yes)
+    except (SpecError, StoreBusy, RuntimeError, OSError) as e:
         print(f"afc-jax sweep: {e}", file=sys.stderr)
         return 2
     finally:
@@ -154,8 +145,17 @@ def cmd_optimise(args) -> int:
     from .optimise import optimise
     from .plot import convergence, draw_scene
 
+    if _invalid("optimise", [
+            ("--fingers", args.fingers >= 1, f"must be a positive number of fingers, got {args.fingers}"),
+            ("--starts", args.starts >= 1, f"must be a positive integer, got {args.starts}"),
+            ("--steps", args.steps >= 1, f"must be a positive integer, got {args.steps}"),
+            ("--lr", args.lr > 0 and _finite(args.lr), f"must be a positive number, got {args.lr}"),
+            ("--mu", args.mu is None or (args.mu >= 0 and _finite(args.mu)), f"mu must be >= 0, got {args.mu}"),
+            ("--seed", args.seed >= 0, f"must be an integer >= 0, got {args.seed}")]):
+        return 2
+
     try:
-        scene = _json.loads(Path(args.scene).read_text())
+        scene = _json.loads(Path(args.scene).read_bytes().decode("utf-8-sig"))
         if not isinstance(scene, dict):
             raise ValueError("expected one scene (a JSON object)")
     except (OSError, ValueError) as e:
@@ -168,7 +168,7 @@ def cmd_optimise(args) -> int:
         print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
         return 2
     except ValueError as e:
-        print(f"afc-jax {e}", file=sys.stderr)  # the message starts with "optimise: "
+        print(f"afc-jax optimise: {e}", file=sys.stderr)
         return 2
     d = Path(args.out)
     d.mkdir(parents=True, exist_ok=True)
@@ -189,16 +189,73 @@ def cmd_optimise(args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def _configure_process() -> None:
+    """The CLI owns its process: float64 everywhere and JAX's persistent compilation cache."""
+    import jax
+
+    from ._config import enable_compilation_cache
+
+    jax.config.update("jax_enable_x64", True)
+    enable_compilation_cache()
+
+
+def _invalid(command: str, checks: list[tuple[str, bool, str]]) -> int:
+    """Validate CLI values up front: print the first failing one and return 2, else 0."""
+    for flag, ok, what in checks:
+        if not ok:
+            print(f"afc-jax {command}: {flag}: {what}", file=sys.stderr)
+            return 2
+    return 0
+
+
+def _finite(x: float) -> bool:
+    return x == x and abs(x) != float("inf")
+
+
+CHECK_EPILOG = """\
+table columns:
+  scene            FILE:INDEX (index of the scene in its file, from 0)
+  dim m n r        dimension, objects, fingers, object contacts
+  1st              first kind of AFC: yes, no, or ? (undecided: an LP did not converge)
+  objects          first kind per object: + holds, - fails, ? undecided
+  Q_first          quality of the first kind, min over objects of 1 / max_e z(e) (scene units; 0 if it fails)
+  2nd, Q_second    second kind of AFC and its quality
+  rkB rkO          rank of D_B and of D_O
+  2nd-kind counts  ok when the counting conditions of the second kind hold (eqs 18-20), else fails
+--json gives one object per scene with these fields and more (quality_unitless, the counting conditions
+of eqs 16-20). Input: .json (one scene, or a list), .jsonl (one scene per line), - (JSONL on stdin).
+exit status: 0 all answered, 1 some scene had an error, 2 a file could not be read or bad usage."""
+
+SWEEP_EPILOG = """\
+SPEC.json:
+  {"scene": {...a scene; every object needs "radius"...},
+   "axes": [{"name": "a0", "kind": "finger_angle", "finger": 0, "values": {"start": 0, "stop": 360, "num": 72}},
+            {"name": "y2", "kind": "object_position", "object": 2, "direction": [0, 1], "values": [0.0, 0.1]},
+            {"name": "mu", "kind": "mu", "values": [0.5, 1.0]}],
+   "samples": null, "seed": 0}
+  axis kinds: finger_angle (2D, degrees), finger_azimuth / finger_elevation (3D, degrees), finger_object
+  (object index), object_position (length along "direction"; its fingers and object contacts follow), mu.
+  "values": a list, or {"start", "stop", "num", "endpoint"} (endpoint defaults to false for the periodic
+  finger_angle and finger_azimuth). The grid is the Cartesian product of the axes; "samples": N draws N
+  seeded random placements instead. Unknown keys are errors.
+DIR gets: sweep.npz (first_kind, first_kind_all, second_kind, quality_first, quality_second, undecided,
+axis_<name>), sweep.json, scene.png, samples.jsonl, heat maps and marginals. An interrupted sweep resumes
+from its verified chunks when the same command is run again; one process writes DIR at a time."""
+
+
+def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="afc-jax", description="Active force closure of multiple objects "
                                      "(Harada & Kaneko 2002), batched in JAX.")
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("check", help="first- and second-kind AFC verdicts for every scene of .json/.jsonl files")
-    p.add_argument("files", nargs="+", metavar="FILE", help=".json (one scene) or .jsonl (one scene per line)")
+    raw = argparse.RawDescriptionHelpFormatter
+    p = sub.add_parser("check", help="first- and second-kind AFC verdicts for every scene of .json/.jsonl files",
+                       epilog=CHECK_EPILOG, formatter_class=raw)
+    p.add_argument("files", nargs="+", metavar="FILE", help=".json (one scene), .jsonl (one per line), - (stdin)")
     p.add_argument("--json", action="store_true", help="one JSON object per scene on stdout (default: a table)")
     p.add_argument("--details", action="store_true", help="also report every z(e) and the LP pivot count")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p = sub.add_parser("sweep", help="verdicts over a grid (or random sample) of finger placements")
+    p = sub.add_parser("sweep", help="verdicts over a grid (or random sample) of finger placements",
+                       epilog=SWEEP_EPILOG, formatter_class=raw)
     p.add_argument("spec", metavar="SPEC.json")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (chunks, sweep.npz, sweep.json, heat maps)")
     p.add_argument("--memory-mb", type=float, default=1024, help="memory budget that sets the chunk size")
@@ -208,6 +265,7 @@ def main(argv=None) -> int:
                         "VALUE (repeatable); axes not fixed are reduced by the maximum (default)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run the chunks on a Dask distributed cluster (e.g. tcp://host:8786); DIR must be shared")
+    p.add_argument("--yes", action="store_true", help="run a sweep beyond the size limit (10^8 placements, 20 GB)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = sub.add_parser("optimise", help="search finger placements that maximise the AFC quality of one kind")
     p.add_argument("scene", metavar="SCENE.json", help="objects with radius and object contacts; its fingers are ignored")
@@ -217,17 +275,36 @@ def main(argv=None) -> int:
     p.add_argument("--starts", type=int, default=128, help="random starts, optimised together in one batch")
     p.add_argument("--steps", type=int, default=300, help="Adam steps on the smoothed quality")
     p.add_argument("--lr", type=float, default=0.05)
-    p.add_argument("--mu", type=float, default=None, help="fingers' mu (default: the scene's fingers' or contacts' mean)")
+    p.add_argument("--mu", type=float, default=None,
+                   help="fingers' mu (default: the scene's fingers' or contacts' mean)")
     p.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
-    _enable_compilation_cache()
-    if args.command == "check":
-        return cmd_check(args)
-    if args.command == "sweep":
-        return cmd_sweep(args)
-    if args.command == "optimise":
-        return cmd_optimise(args)
-    return 2  # pragma: no cover
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit status (argparse itself exits with 2 on a usage error)."""
+    args = _parser().parse_args(argv)
+    try:
+        _configure_process()
+        if args.command == "check":
+            rc = cmd_check(args)
+        elif args.command == "sweep":
+            rc = cmd_sweep(args)
+        else:
+            rc = cmd_optimise(args)
+        sys.stdout.flush()
+        return rc
+    except KeyboardInterrupt:
+        hint = ": rerun the same command to resume" if args.command == "sweep" else ""
+        print(f"\nafc-jax: interrupted{hint}", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # the reader went away (e.g. `| head`): exit quietly, and keep Python from complaining at shutdown
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141  # 128 + SIGPIPE, as a shell reports a command ended by a closed pipe
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -96,18 +96,21 @@ def solve_sharded(base, radii, values, axes, careful=False, devices: int | None 
 
 
 def _dask_task(spec: dict, out: str, k: int, size: int) -> int:
-    """One chunk on a worker: skip it if it is on disk, else compute and write it. Returns placements done."""
-    from .cli import _enable_compilation_cache
-    from .sweep import recompute_chunk
+    """One chunk on a worker: skip it if a verified file is on disk, else compute and write it (the driver
+    holds the folder's lock; each worker writes only its own chunks). Returns placements done."""
+    from ._config import enable_compilation_cache
+    from ._store import SweepStore
+    from .sweep import RESULTS, _spec_hash, count_placements, load_spec, recompute_chunk
 
-    _enable_compilation_cache()  # a restarted worker reuses the compiled solver
-    path = Path(out) / "chunks" / f"chunk_{k:06d}.npz"
-    if path.exists():
+    enable_compilation_cache()  # a restarted worker reuses the compiled solver
+    _, _, axes, samples, _ = load_spec(spec)
+    P = count_placements(axes, samples)
+    start, stop = k * size, min((k + 1) * size, P)
+    store = SweepStore(out, _spec_hash(spec))
+    if store.read_chunk(k, start, stop, RESULTS) is not None:
         return 0
     res = recompute_chunk(spec, k, size)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, **res)
-    os.replace(tmp, path)
+    store.write_chunk(k, start, stop, res)
     return int(len(res["undecided"]))
 
 

@@ -37,34 +37,56 @@ def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, li
         if obj is None:
             obj = orjson.loads(text)
     except orjson.JSONDecodeError:
-        try:  # the standard library's message says where
-            json.loads(text)
-            msg = "cannot be parsed"
-        except json.JSONDecodeError as e:
-            msg = f"{e.msg} (line {lineno}, column {e.colno})"
+        try:  # the standard library reads what orjson refuses (1e999 as inf: then validation names it)
+            obj = json.loads(text)
+        except json.JSONDecodeError as e:  # and its message says where
+            return Record(file, index, error=f"scene {index}: malformed JSON: {e.msg} (line {lineno}, column {e.colno})")
         except ValueError as e:
-            msg = str(e)
-        return Record(file, index, error=f"scene {index}: malformed JSON: {msg}")
+            return Record(file, index, error=f"scene {index}: malformed JSON: {e}")
     try:
         return Record(file, index, scene=parse_scene(obj), raw=obj if keep_raw else None)
     except SceneError as e:
         return Record(file, index, error=f"scene {index}: {e}", raw=obj if keep_raw else None)
 
 
+def _read_text(path: str | Path) -> tuple[str, str, bool]:
+    """(name, text, is_jsonl) of a file, or of standard input for ``-`` (read as JSONL unless the whole
+    input is one JSON value). A UTF-8 byte-order mark is accepted."""
+    if str(path) == "-":
+        import sys
+
+        try:
+            text = sys.stdin.buffer.read().decode("utf-8-sig")
+        except (OSError, UnicodeDecodeError) as e:
+            raise FileError(f"<stdin>: cannot read standard input: {e}") from e
+        jsonl = True
+        first = next((line for line in text.splitlines() if line.strip()), "")
+        try:
+            orjson.loads(first)
+        except orjson.JSONDecodeError:
+            try:
+                json.loads(text)
+                jsonl = False
+            except json.JSONDecodeError:
+                pass
+        return "<stdin>", text, jsonl
+    path = Path(path)
+    try:
+        return str(path), path.read_bytes().decode("utf-8-sig"), path.suffix == ".jsonl"
+    except (OSError, UnicodeDecodeError) as e:
+        raise FileError(f"{path}: cannot read file: {e}") from e
+
+
 def read_records(path: str | Path, *, keep_raw: bool = False) -> Iterator[Record]:
-    """Yield a :class:`Record` per scene of a ``.json`` or ``.jsonl`` file, in file order.
+    """Yield a :class:`Record` per scene of a ``.json`` or ``.jsonl`` file (``-``: standard input, JSONL),
+    in file order.
 
     A ``.jsonl`` file has one scene per non-blank line; a bad line gives a Record with ``error`` and the
     others are still read. A ``.json`` file holds one scene (or a list of scenes). Raises
     :class:`FileError` if the file cannot be read.
     """
-    path = Path(path)
-    name = str(path)
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise FileError(f"{name}: cannot read file: {e}") from e
-    if path.suffix == ".jsonl":
+    name, text, jsonl = _read_text(path)
+    if jsonl:
         k = 0
         for lineno, line in enumerate(text.splitlines(), start=1):
             if line.strip():

@@ -28,6 +28,7 @@ import numpy as np
 import optax
 
 from ._afc import analyse_batch_impl
+from ._config import float64
 from ._quality import quality
 from ._scene import SceneBatch, SceneError, pack, parse_scene
 
@@ -139,6 +140,7 @@ def _exact(base, radii, objs, u, clearance, careful=False):
     return res, jnp.all(pen == 0.0, axis=1), batch
 
 
+@float64
 def optimise(scene: dict, fingers: int, kind: str = "second", *, starts: int = 128, steps: int = 300,
              seed: int = 0, lr: float = 0.05, tau0: float = 0.03, tau1: float = 1e-4, soft0: float = 0.5,
              soft1: float = 0.02, structured: float = 0.25, mu: float | None = None,

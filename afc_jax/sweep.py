@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 from pathlib import Path
 
@@ -32,8 +31,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._afc import analyse_batch_impl
+from ._config import float64
 from ._placement import KINDS, place
 from ._scene import SceneError, pack, parse_scene
+from ._store import StoreConflict, SweepStore, atomic_savez, atomic_write_text
+from ._scene import _check_keys as _scene_check_keys
 
 RESULTS = ("first_kind", "first_kind_all", "second_kind", "quality_first", "quality_second", "undecided")
 
@@ -42,29 +44,76 @@ class SpecError(ValueError):
     """A sweep spec is invalid; the message names the field."""
 
 
+SPEC_KEYS = ("scene", "axes", "samples", "seed", "name", "comment")
+AXIS_KEYS = ("name", "kind", "finger", "object", "direction", "values")
+RANGE_KEYS = ("start", "stop", "num", "endpoint")
+MAX_AXIS_VALUES = 10**7  # values of one axis
+
+
+def _check_keys(d: dict, allowed: tuple[str, ...], where: str) -> None:
+    try:
+        _scene_check_keys(d, allowed, where)
+    except SceneError as e:
+        raise SpecError(str(e)) from None
+
+
+def _int(x, where: str, *, low: int) -> int:
+    if type(x) is not int or x < low:
+        raise SpecError(f"{where}: must be an integer >= {low}, got {x!r}")
+    return x
+
+
+def _real(x, where: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
+        raise SpecError(f"{where}: must be a finite number, got {x!r}")
+    return float(x)
+
+
 def _axis_values(ax: dict, where: str) -> np.ndarray:
     vals = ax.get("values")
     if isinstance(vals, list) and vals:
-        return np.asarray(vals, float)
-    if isinstance(vals, dict) and {"start", "stop", "num"} <= set(vals):
+        if len(vals) > MAX_AXIS_VALUES:
+            raise SpecError(f"{where}.values: at most {MAX_AXIS_VALUES} values per axis, got {len(vals)}")
+        return np.asarray([_real(v, f"{where}.values[{k}]") for k, v in enumerate(vals)], float)
+    if isinstance(vals, dict):
+        _check_keys(vals, RANGE_KEYS, f"{where}.values")
+        missing = [k for k in ("start", "stop", "num") if k not in vals]
+        if missing:
+            raise SpecError(f"{where}.values.{missing[0]}: missing required field (a range needs start, stop, num)")
+        start, stop = _real(vals["start"], f"{where}.values.start"), _real(vals["stop"], f"{where}.values.stop")
+        num = _int(vals["num"], f"{where}.values.num", low=1)
+        if num > MAX_AXIS_VALUES:
+            raise SpecError(f"{where}.values.num: at most {MAX_AXIS_VALUES} values per axis, got {num}")
         endpoint = vals.get("endpoint", ax["kind"] not in ("finger_angle", "finger_azimuth"))  # periodic: no endpoint
-        return np.linspace(float(vals["start"]), float(vals["stop"]), int(vals["num"]), endpoint=bool(endpoint))
-    raise SpecError(f"{where}.values: must be a non-empty list or {{start, stop, num}}")
+        if not isinstance(endpoint, bool):
+            raise SpecError(f"{where}.values.endpoint: must be true or false, got {endpoint!r}")
+        return np.linspace(start, stop, num, endpoint=endpoint)
+    raise SpecError(f"{where}.values: must be a non-empty list of numbers or {{start, stop, num}}, got {vals!r}")
 
 
 def load_spec(spec: dict):
-    """Validate a spec; returns (scene, radii, axes [(name, kind, index, values, direction)], samples, seed)."""
+    """Validate a spec; returns (scene, radii, axes [(name, kind, index, values, direction)], samples, seed).
+    Every error is a :class:`SpecError` naming the field."""
+    if not isinstance(spec, dict):
+        raise SpecError(f"a sweep spec must be a JSON object, got {type(spec).__name__}")
+    _check_keys(spec, SPEC_KEYS, "")
     try:
         scene = parse_scene(spec["scene"])
     except KeyError:
         raise SpecError("scene: missing required field") from None
     except SceneError as e:
-        raise SpecError(f"scene.{e}") from None
+        raise SpecError(f"scene.{e}" if e.field else f"scene: {e}") from None
     if scene.radii is None:
         raise SpecError("scene.objects[*].radius: a sweep needs every object's radius to place fingers")
-    axes = []
-    for k, ax in enumerate(spec.get("axes", [])):
+    axes_in = spec.get("axes")
+    if not isinstance(axes_in, list) or not axes_in:
+        raise SpecError(f"axes: must be a non-empty list of axes, got {axes_in!r}")
+    axes, names = [], set()
+    for k, ax in enumerate(axes_in):
         where = f"axes[{k}]"
+        if not isinstance(ax, dict):
+            raise SpecError(f"{where}: must be a JSON object, got {ax!r}")
+        _check_keys(ax, AXIS_KEYS, where)
         kind = ax.get("kind")
         if kind not in KINDS:
             raise SpecError(f"{where}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
@@ -89,19 +138,22 @@ def load_spec(spec: dict):
             if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < scene.n:
                 raise SpecError(f"{where}.finger: must be a finger index 0..{scene.n - 1}, got {index!r}")
         vals = _axis_values(ax, where)
-        if not np.all(np.isfinite(vals)):
-            raise SpecError(f"{where}.values: must be finite numbers")
         if kind == "finger_object" and not np.all((vals == np.round(vals)) & (vals >= 0) & (vals < scene.m)):
             raise SpecError(f"{where}.values: object indices must be integers 0..{scene.m - 1}")
         if kind == "mu" and np.any(vals < 0):
             raise SpecError(f"{where}.values: mu must be >= 0")
-        axes.append((str(ax.get("name", f"{kind}{index}")), kind, index, vals, direction))
-    if not axes:
-        raise SpecError("axes: a sweep needs at least one axis")
+        name = ax.get("name", f"{kind}{index}")
+        if not isinstance(name, str) or not name:
+            raise SpecError(f"{where}.name: must be a non-empty string, got {name!r}")
+        if name in names:
+            raise SpecError(f"{where}.name: axis name {name!r} is used twice; give each axis its own name")
+        names.add(name)
+        axes.append((name, kind, index, vals, direction))
     samples = spec.get("samples")
-    if samples is not None and (not isinstance(samples, int) or samples < 1):
-        raise SpecError(f"samples: must be a positive integer or null, got {samples!r}")
-    return scene, scene.radii, axes, samples, int(spec.get("seed", 0))
+    if samples is not None:
+        samples = _int(samples, "samples", low=1)
+    seed = _int(spec.get("seed", 0), "seed", low=0)
+    return scene, scene.radii, axes, samples, seed
 
 
 def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
@@ -206,16 +258,17 @@ def write_samples(out: Path, scene, base, radii, static_axes, pl: Placements, sh
     its grid index and verdicts, for re-checking a sweep with another tool. Returns the number written."""
     pick = np.sort(np.random.default_rng(seed).choice(len(pl), min(count, len(pl)), replace=False))
     scenes = _placed_scenes(scene, base, radii, static_axes, pl.take(pick))
-    with open(out / "samples.jsonl", "w") as fh:
-        for flat, s in zip(pick, scenes):
-            idx = np.unravel_index(flat, shape)
-            rec = {"grid_index": [int(i) for i in idx], "scene": s,
-                   "first_kind": bool(arrays["first_kind_all"][idx]),
-                   "per_object": [bool(v) for v in arrays["first_kind"][idx]],
-                   "second_kind": bool(arrays["second_kind"][idx]),
-                   "quality_first": float(arrays["quality_first"][idx]),
-                   "quality_second": float(arrays["quality_second"][idx])}
-            fh.write(json.dumps(rec) + "\n")
+    lines = []
+    for flat, s in zip(pick, scenes):
+        idx = np.unravel_index(flat, shape)
+        rec = {"grid_index": [int(i) for i in idx], "scene": s,
+               "first_kind": bool(arrays["first_kind_all"][idx]),
+               "per_object": [bool(v) for v in arrays["first_kind"][idx]],
+               "second_kind": bool(arrays["second_kind"][idx]),
+               "quality_first": float(arrays["quality_first"][idx]),
+               "quality_second": float(arrays["quality_second"][idx])}
+        lines.append(json.dumps(rec) + "\n")
+    atomic_write_text(out / "samples.jsonl", "".join(lines))
     return len(pick)
 
 
@@ -235,6 +288,7 @@ def _compute_chunk(base, radii, static_axes, pl: Placements, start: int, size: i
     return {key: np.asarray(v)[:n] for key, v in res.items()}
 
 
+@float64
 def recompute_chunk(spec: dict, k: int, size: int) -> dict:
     """Chunk ``k`` of a sweep with chunks of ``size`` placements, computed afresh (to check files on disk)."""
     scene, radii, axes, samples, seed = load_spec(spec)
@@ -248,58 +302,111 @@ def count_placements(axes, samples) -> int:
     return samples if samples is not None else int(np.prod([len(a[3]) for a in axes]))
 
 
+# A sweep beyond these is refused unless the caller says yes (``confirm=True``; the CLI's ``--yes``).
+LIMIT_PLACEMENTS = 10**8
+LIMIT_DISK_BYTES = 20 * 2**30
+
+
+def estimate(scene, P: int) -> dict:
+    """Rough size of a sweep before it runs: placements, disk for the chunk files, and time on a 2-core CPU
+    (from the programs' tableau sizes; calibrated on three discs with three fingers, about 10^4/s)."""
+    q, c, h = (3, 2, 2) if scene.dim == 2 else (6, 3, scene.friction_edges)
+    R = max(q + c * scene.r, q * scene.m)
+    N = (scene.n + scene.r) * h
+    work = (scene.m + 1) * 2 * q * (R + 2) * (N + 1) * R
+    per_placement_bytes = scene.m + 3 + 16 + 4
+    return {"placements": P, "disk_bytes": P * per_placement_bytes, "seconds": P * work / 3e8}
+
+
+def _human(x: float, unit: str) -> str:
+    for prefix in ("", "k", "M", "G", "T", "P"):
+        if abs(x) < 1000:
+            return f"{x:.3g} {prefix}{unit}"
+        x /= 1000
+    return f"{x:.3g} E{unit}"
+
+
+def check_size(scene, P: int, confirm: bool) -> dict:
+    """The estimate of :func:`estimate`; raises :class:`SpecError` beyond the limits unless ``confirm``."""
+    est = estimate(scene, P)
+    if not confirm and (P > LIMIT_PLACEMENTS or est["disk_bytes"] > LIMIT_DISK_BYTES):
+        raise SpecError(f"the sweep has {P:,} placements (about {_human(est['disk_bytes'], 'B')} of chunk files and "
+                        f"{_human(est['seconds'] / 3600, 'h')} on a 2-core CPU), beyond the limit of "
+                        f"{LIMIT_PLACEMENTS:,} placements or {_human(LIMIT_DISK_BYTES, 'B')}: reduce the axes, use "
+                        "\"samples\", or confirm (--yes)")
+    return est
+
+
+@float64
 def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_out: int = 1000,
-              progress=None, scheduler=None) -> dict:
+              progress=None, scheduler=None, confirm: bool = False) -> dict:
     """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``.
     ``samples_out`` placements (0 for none) are written to ``out/samples.jsonl`` as full scenes.
     ``scheduler``: a Dask scheduler address (or ``distributed.Client``): the missing chunks run as tasks on
-    its workers, which must see ``out`` at the same path (see ``afc_jax.distributed``)."""
+    its workers, which must see ``out`` at the same path (see ``afc_jax.distributed``).
+    One process writes a folder at a time (a second one gets :class:`afc_jax._store.StoreBusy`); sweeps
+    beyond :data:`LIMIT_PLACEMENTS` need ``confirm=True``."""
+    if not (isinstance(memory_mb, (int, float)) and memory_mb > 0):
+        raise SpecError(f"memory_mb: must be a positive number, got {memory_mb!r}")
+    if type(samples_out) is not int or samples_out < 0:
+        raise SpecError(f"samples_out: must be an integer >= 0, got {samples_out!r}")
     scene, radii, axes, samples, seed = load_spec(spec)
-    out = Path(out)
-    (out / "chunks").mkdir(parents=True, exist_ok=True)
-    digest = _spec_hash(spec)
-    stamp = out / "spec.json"
     pl = Placements(axes, samples, seed)
     shape, P = pl.shape, len(pl)
-    size = min(chunk_size(scene, memory_mb), P)
-    if stamp.exists():
-        old = json.loads(stamp.read_text())
-        if old.get("hash") != digest:
-            raise SpecError(f"{out}: holds chunks of a different spec; use another --out or remove it")
-        size = int(old.get("chunk", size))  # resume with the chunking the chunks on disk were written with
-    stamp.write_text(json.dumps({"hash": digest, "chunk": size, "spec": spec}, indent=1))
+    check_size(scene, P, confirm)
+    out = Path(out)
+    with SweepStore(out, _spec_hash(spec)) as store:
+        try:
+            size = store.resume_chunking(min(chunk_size(scene, memory_mb), P))
+        except StoreConflict as e:
+            raise SpecError(str(e)) from None
+        store.write_stamp(spec, size)
+        return _run(store, spec, scene, radii, axes, pl, size, samples_out, progress, scheduler)
+
+
+def _run(store, spec, scene, radii, axes, pl, size, samples_out, progress, scheduler) -> dict:
+    out = store.out
+    shape, P = pl.shape, len(pl)
     base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
     static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
+    ranges = [(k, start, min(start + size, P)) for k, start in enumerate(range(0, P, size))]
     t0 = time.perf_counter()
     computed = 0
+    parts: dict[int, dict] = {}
+    for k, start, stop in ranges:
+        got = store.read_chunk(k, start, stop, RESULTS)
+        if got is not None:
+            parts[k] = got
     if scheduler is not None:  # every missing chunk as a task on a Dask cluster; workers write the files
         from .distributed import run_chunks_on_dask
 
-        missing = [k for k in range(-(-P // size)) if not (out / "chunks" / f"chunk_{k:06d}.npz").exists()]
+        missing = [k for k, _, _ in ranges if k not in parts]
         if progress:
-            progress(P - sum(min(size, P - k * size) for k in missing))
+            progress(P - sum(stop - start for k, start, stop in ranges if k in missing))
         computed = run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress)
-    for k, start in enumerate(range(0, P, size)):
-        path = out / "chunks" / f"chunk_{k:06d}.npz"
-        n = min(size, P - start)
-        if path.exists():
+        for k, start, stop in ranges:
+            if k in missing:
+                got = store.read_chunk(k, start, stop, RESULTS)
+                if got is None:
+                    raise RuntimeError(f"{store.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
+                parts[k] = got
+    for k, start, stop in ranges:
+        if k in parts:
             if progress and scheduler is None:
-                progress(n)
+                progress(stop - start)
             continue
         res = _compute_chunk(base, radii, static_axes, pl, start, size)
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez(tmp, **res)
-        os.replace(tmp, path)  # a chunk file exists only when complete
-        computed += n
+        store.write_chunk(k, start, stop, res)  # a chunk file exists only when complete
+        parts[k] = res
+        computed += stop - start
         if progress:
-            progress(n)
+            progress(stop - start)
     elapsed = time.perf_counter() - t0
-    parts = [np.load(out / "chunks" / f"chunk_{k:06d}.npz") for k in range(-(-P // size))]
-    arrays = {key: np.concatenate([p[key] for p in parts]) for key in RESULTS}
+    arrays = {key: np.concatenate([parts[k][key] for k, _, _ in ranges]) for key in RESULTS}
     arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}
     arrays.update({f"axis_{a[0]}": a[3] for a in axes})
     arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
-    np.savez_compressed(out / "sweep.npz", **arrays)
+    atomic_savez(out / "sweep.npz", compressed=True, **arrays)
     if samples_out:
         write_samples(out, scene, base, radii, static_axes, pl, shape, arrays, samples_out)
     summary = {
@@ -311,5 +418,5 @@ def run_sweep(spec: dict, out: str | Path, *, memory_mb: float = 1024, samples_o
         "precision": str(jnp.zeros(()).dtype), "jax": jax.__version__, "devices": [str(d) for d in jax.devices()],
         "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler", scheduler)),
     }
-    (out / "sweep.json").write_text(json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(out / "sweep.json", json.dumps(summary, indent=1) + "\n")
     return summary

@@ -4,7 +4,13 @@ from pathlib import Path
 
 import pytest
 
-import afc_jax  # noqa: E402,F401  (enables float64 and the CPU hang workarounds, see afc_jax/__init__.py)
+import jax
+
+import afc_jax  # noqa: F401
+
+# Verdicts are tested in float64 (the library's host entry points scope it themselves; the traceable
+# functions tested directly compute in the precision of their inputs). float32 is tested in a subprocess.
+jax.config.update("jax_enable_x64", True)
 
 TESTS = Path(__file__).parent
 ROOT = TESTS.parent

@@ -1,0 +1,195 @@
+"""The engine on the workloads users bring, against the plain per-scene scipy-HiGHS loop, in one run.
+
+    python sweeps/bench_workloads.py [--only NAME,...] [--baseline 300] [--scale 1.0]
+
+Rows (the same as the engine issue's table): ``line3_check`` (20,000 scenes, three discs in a random chain,
+three fingers), ``mixed_check`` (5,168 oracle-style scenes: 2D and 3D, m = 1..4, up to 15 fingers, 8-edge
+pyramids), ``mixed3d_check`` (its 3D part), ``discs6_sweep`` (six discs in a line, eight fingers, 20,000
+random placements), ``spheres3_sweep`` (three spheres in a line, six fingers, 20,000 random placements),
+``line3_grid_sweep`` (``sweeps/specs/line3_three_fingers.json``, 110,592 placements).
+
+For each row: the whole ``afc-jax`` process (import, parsing, compilation, solve, output) timed twice, cold
+(empty compilation cache) and warm (the cache the cold run filled); the HiGHS loop (tests/highs_oracle.py,
+numpy matrices and one ``linprog(method="highs")`` call per program, every program of a scene) on a seeded
+subsample; ratios per scene, the engine's programs per second, verdict agreement on the subsample, and
+the flops a scene needs (tableau entries x pivots x 2) against the time it took. Writes
+``results/workloads/workloads.json`` and ``results/workloads/README.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "sweeps"))
+
+from _common import machine  # noqa: E402
+from afc_jax import generate as gen  # noqa: E402
+from highs_oracle import oracle  # noqa: E402
+
+OUT = ROOT / "results" / "workloads"
+
+
+def line_of(m: int, dim: int) -> dict:
+    s = gen.line_of_discs(m)
+    if dim == 3:
+        for o in s["objects"]:
+            o["position"] = o["position"] + [0.0]
+            o["inertia"] = [0.4, 0.4, 0.4]
+        for c in s["object_contacts"]:
+            c["point"], c["normal"] = c["point"] + [0.0], c["normal"] + [0.0]
+        s["dim"], s["friction_edges"] = 3, 8
+    return s
+
+
+def sweep_spec(name: str, samples: int) -> dict:
+    if name == "discs6_sweep":
+        s = line_of(6, 2)
+        objs = [0, 1, 2, 3, 4, 5, 0, 5]
+        s["fingers"] = [gen.finger_on_disc(s, i, 90.0) for i in objs]
+        axes = [{"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 360}}
+                for f in range(len(objs))]
+        return {"scene": s, "axes": axes, "samples": samples, "seed": 1}
+    if name == "spheres3_sweep":
+        s = line_of(3, 3)
+        objs = [0, 0, 1, 1, 2, 2]
+        s["fingers"] = [{"object": i, "point": [s["objects"][i]["position"][0], 1.0, 0.0], "normal": [0.0, -1.0, 0.0],
+                         "mu": 1.0} for i in objs]
+        axes = []
+        for f in range(len(objs)):
+            axes.append({"name": f"az{f}", "kind": "finger_azimuth", "finger": f,
+                         "values": {"start": 0, "stop": 360, "num": 360}})
+            axes.append({"name": f"el{f}", "kind": "finger_elevation", "finger": f,
+                         "values": {"start": -89, "stop": 89, "num": 179}})
+        return {"scene": s, "axes": axes, "samples": samples, "seed": 2}
+    return json.loads((ROOT / "sweeps" / "specs" / "line3_three_fingers.json").read_text())
+
+
+def check_scenes(name: str, count: int) -> list[dict]:
+    if name == "line3_check":
+        rng = np.random.default_rng(0)
+        return [gen.random_scene(rng, 2, 3, 3, mu=float(rng.uniform(0.3, 1.2))) for _ in range(count)]
+    scenes = gen.random_scenes(count, seed=2024)
+    return [s for s in scenes if s["dim"] == 3] if name == "mixed3d_check" else scenes
+
+
+def run(cmd: list[str], cache: str, stdout=subprocess.DEVNULL) -> float:
+    env = dict(os.environ, AFC_JAX_CACHE_DIR=cache)
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=stdout, env=env)
+    return time.perf_counter() - t0
+
+
+def flops_per_scene(s: dict) -> float:
+    """Tableau entries x pivots (about 2 R per program: phase I and II) x 2 flops, summed over programs."""
+    d = s["dim"]
+    q, c, h = (3, 2, 2) if d == 2 else (6, 3, s.get("friction_edges", 8))
+    m, n, r = len(s["objects"]), len(s["fingers"]), len(s["object_contacts"])
+    N = (n + r) * h
+    R1, R2 = q + c * r, q * m
+    return 2 * q * (m * (R1 + 2) * (N + 1) * 2 * R1 + (R2 + 2) * (N + 1) * 2 * R2) * 2
+
+
+def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
+    sizes = {"line3_check": 20000, "mixed_check": 5168, "mixed3d_check": 5168, "discs6_sweep": 20000,
+             "spheres3_sweep": 20000, "line3_grid_sweep": 110592}
+    count = max(100, int(sizes[name] * scale))
+    work = tmp / name
+    work.mkdir()
+    cache = str(work / "cache")
+    if name.endswith("_check"):
+        scenes = check_scenes(name, count)
+        path = work / "scenes.jsonl"
+        path.write_text("".join(json.dumps(s) + "\n" for s in scenes))
+        cmd = ["afc-jax", "check", "--json", "--quiet", str(path)]
+        cold = run(cmd, cache)
+        with open(work / "out.jsonl", "w") as f:
+            warm = run(cmd, cache, stdout=f)
+        ours = [json.loads(x) for x in (work / "out.jsonl").read_text().splitlines()]
+        keys = [(r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]) for r in ours]
+        solve_s = None
+    else:
+        spec = sweep_spec(name, count)
+        path = work / "spec.json"
+        path.write_text(json.dumps(spec))
+        n_samples = min(baseline, count)
+        cold = run(["afc-jax", "sweep", str(path), "--out", str(work / "cold"), "--quiet", "--samples", "0"], cache)
+        warm = run(["afc-jax", "sweep", str(path), "--out", str(work / "warm"), "--quiet", "--samples",
+                    str(n_samples)], cache)
+        summary = json.loads((work / "warm" / "sweep.json").read_text())
+        count = summary["placements"]
+        solve_s = summary["seconds_this_run"]
+        recs = [json.loads(x) for x in (work / "warm" / "samples.jsonl").read_text().splitlines()]
+        scenes = [r["scene"] for r in recs]
+        keys = [(r["first_kind"], r["per_object"], r["second_kind"]) for r in recs]
+    rng = np.random.default_rng(5)
+    pick = rng.choice(len(scenes), min(baseline, len(scenes)), replace=False)
+    t0 = time.perf_counter()
+    ref = [oracle(scenes[k], all_values=True) for k in pick]
+    t_highs = time.perf_counter() - t0
+    agree = sum((o["first_kind"]["holds"], o["first_kind"]["per_object"], o["second_kind"]["holds"]) == keys[k]
+                for o, k in zip(ref, pick))
+    highs_rate = len(pick) / t_highs
+    programs = float(np.mean([2 * (3 if s["dim"] == 2 else 6) * (len(s["objects"]) + 1) for s in scenes]))
+    flops = float(np.mean([flops_per_scene(s) for s in scenes]))
+    row = {
+        "workload": name, "scenes": count, "programs_per_scene": round(programs, 1),
+        "afc_jax_cold_s": round(cold, 2), "afc_jax_warm_s": round(warm, 2),
+        "afc_jax_scenes_per_s_warm": round(count / warm, 1), "afc_jax_scenes_per_s_cold": round(count / cold, 1),
+        "afc_jax_programs_per_s_warm": round(count * programs / warm, 0),
+        "highs_loop_scenes": len(pick), "highs_loop_scenes_per_s": round(highs_rate, 2),
+        "ratio_warm": round(count / warm / highs_rate, 1), "ratio_cold": round(count / cold / highs_rate, 1),
+        "agreement": f"{agree}/{len(pick)}",
+        "flops_per_scene_estimate": round(flops, 0),
+        "gflops_implied_warm": round(flops * count / warm / 1e9, 2),
+    }
+    if solve_s:
+        row["sweep_solve_s"] = solve_s
+        row["ratio_solve_only"] = round(count / solve_s / highs_rate, 1)
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default="line3_check,mixed_check,mixed3d_check,discs6_sweep,spheres3_sweep,line3_grid_sweep")
+    ap.add_argument("--baseline", type=int, default=300, help="scenes per row timed through the HiGHS loop")
+    ap.add_argument("--scale", type=float, default=1.0, help="fraction of each row's size (for a quick look)")
+    ap.add_argument("--out", type=Path, default=OUT)
+    a = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in a.only.split(","):
+            row = bench(name, a.scale, a.baseline, Path(tmp))
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+    a.out.mkdir(parents=True, exist_ok=True)
+    result = {"machine": machine(), "command": "python sweeps/bench_workloads.py " + " ".join(argv or sys.argv[1:]),
+              "rows": rows}
+    (a.out / "workloads.json").write_text(json.dumps(result, indent=1) + "\n")
+    lines = ["# The engine on users' workloads", "", f"Machine: {result['machine']}. Command: `{result['command']}`.",
+             "Whole `afc-jax` process, warm compilation cache (cold in brackets); the HiGHS loop in the same run.", "",
+             "| workload | scenes | afc-jax scenes/s | HiGHS scenes/s | ratio warm (cold) | programs/s | agreement | "
+             "GFLOP/s implied |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['workload']} | {r['scenes']} | {r['afc_jax_scenes_per_s_warm']} | "
+                     f"{r['highs_loop_scenes_per_s']} | {r['ratio_warm']}x ({r['ratio_cold']}x) | "
+                     f"{int(r['afc_jax_programs_per_s_warm'])} | {r['agreement']} | {r['gflops_implied_warm']} |")
+    lines += ["", "GFLOP/s implied: the flops a scene needs by the estimate (tableau entries x about 2R pivots x 2 per "
+              "program) times scenes per second; a 2-core CPU peaks near 40 GFLOP/s in float64, so the gap to the "
+              "machine's limit is the ratio of the two.", ""]
+    (a.out / "README.md").write_text("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
