@@ -133,10 +133,17 @@ def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_r
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
-    Gb = jnp.broadcast_to(G[:, :, None], (B, M1, nd, R, N)).reshape(-1, R, N)
-    status, value, _, it = lp_solve(Gb, t.reshape(-1, R), chunk=lp_chunk, careful=careful)
-    status = status.reshape(B, M1, nd)
-    value = value.reshape(B, M1, nd)
+    q, c, _ = sizes(batch)
+    M = M1 - 1
+    # first- and second-kind programs have different row counts (q + cC and qM): solved apart, each unpadded
+    R1, R2 = q + c * batch.contact_mu.shape[1], q * M
+    st1, v1, _, it1 = lp_solve(jnp.broadcast_to(G[:, :M, None, :R1], (B, M, nd, R1, N)).reshape(-1, R1, N),
+                               t[:, :M, :, :R1].reshape(-1, R1), chunk=lp_chunk, careful=careful)
+    st2, v2, _, it2 = lp_solve(jnp.broadcast_to(G[:, M, None, :R2], (B, nd, R2, N)).reshape(-1, R2, N),
+                               t[:, M, :, :R2].reshape(-1, R2), chunk=lp_chunk, careful=careful)
+    status = jnp.concatenate([st1.reshape(B, M, nd), st2.reshape(B, 1, nd)], axis=1)
+    value = jnp.concatenate([v1.reshape(B, M, nd), v2.reshape(B, 1, nd)], axis=1)
+    it = jnp.concatenate([it1.reshape(B, -1), it2.reshape(B, -1)], axis=1)
     value = value * unit_factors(nd // 2, batch.dim, sc.mass, sc.length)[:, None, :]  # exact: powers of two
     out = afc_from_lp(status, value, batch.object_mask)
     unitless = afc_from_lp(status, value / unit_factors(nd // 2, batch.dim, exact.mass, exact.length)[:, None, :],
