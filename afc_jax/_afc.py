@@ -16,20 +16,30 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from ._grasp import (_mass_blocks, build_DB, build_DG, build_DO, build_MB, build_MB_inv, build_V, normalise, scales,
-                     sizes)
+from ._grasp import (
+    _mass_blocks,
+    build_DB,
+    build_DG,
+    build_DO,
+    build_MB,
+    build_MB_inv,
+    build_V,
+    normalise,
+    scales,
+    sizes,
+)
 from ._linalg import rank
 from ._lp import INFEASIBLE, OPTIMAL, lp_solve
 from ._scene import SceneBatch
 
 
-def directions(q: int, dtype=jnp.float64) -> Float[Array, "2q q"]:
+def directions(q: int, dtype=jnp.float64) -> Float[Array, "q2 q"]:
     """The 2q unit accelerations +e_1..+e_q, -e_1..-e_q (in this order)."""
     eye = jnp.eye(q, dtype=dtype)
     return jnp.concatenate([eye, -eye], axis=0)
 
 
-def lp_programs(scene: SceneBatch) -> tuple[Float[Array, "M1 R N"], Float[Array, "M1 2q R"]]:
+def lp_programs(scene: SceneBatch) -> tuple[Float[Array, "M1 R N"], Float[Array, "M1 q2 R"]]:
     """Matrices and right-hand sides of one scene's programs.
 
     Returns G (M + 1, R, N) and t (M + 1, 2q, R): entries 0..M-1 are the first-kind programs of each
@@ -80,10 +90,10 @@ class AFCResult(eqx.Module):
     quality_second: Float[Array, " B"]
     quality_first_unitless: Float[Array, " B"]
     quality_second_unitless: Float[Array, " B"]
-    z_first: Float[Array, "B M 2q"]
-    z_second: Float[Array, "B 2q"]
-    status_first: Int[Array, "B M 2q"]
-    status_second: Int[Array, "B 2q"]
+    z_first: Float[Array, "B M q2"]
+    z_second: Float[Array, "B q2"]
+    status_first: Int[Array, "B M q2"]
+    status_second: Int[Array, "B q2"]
     rank_DB: Int[Array, " B"]
     rank_DO: Int[Array, " B"]
     iterations: Int[Array, " B"]
@@ -124,8 +134,9 @@ def afc_from_lp(status, value, object_mask) -> dict:
     )
 
 
-def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9,
-                       careful: bool = False) -> AFCResult:
+def analyse_batch_impl(
+    batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9, careful: bool = False
+) -> AFCResult:
     """Traceable body of :func:`analyse_batch`. The programs are solved for the normalised scene
     (:func:`afc_jax.normalise`), so verdicts do not depend on units or position."""
     exact = jax.vmap(scales)(batch)
@@ -137,17 +148,26 @@ def analyse_batch_impl(batch: SceneBatch, *, lp_chunk: int | None = None, rank_r
     M = M1 - 1
     # first- and second-kind programs have different row counts (q + cC and qM): solved apart, each unpadded
     R1, R2 = q + c * batch.contact_mu.shape[1], q * M
-    st1, v1, _, it1 = lp_solve(jnp.broadcast_to(G[:, :M, None, :R1], (B, M, nd, R1, N)).reshape(-1, R1, N),
-                               t[:, :M, :, :R1].reshape(-1, R1), chunk=lp_chunk, careful=careful)
-    st2, v2, _, it2 = lp_solve(jnp.broadcast_to(G[:, M, None, :R2], (B, nd, R2, N)).reshape(-1, R2, N),
-                               t[:, M, :, :R2].reshape(-1, R2), chunk=lp_chunk, careful=careful)
+    st1, v1, _, it1 = lp_solve(
+        jnp.broadcast_to(G[:, :M, None, :R1], (B, M, nd, R1, N)).reshape(-1, R1, N),
+        t[:, :M, :, :R1].reshape(-1, R1),
+        chunk=lp_chunk,
+        careful=careful,
+    )
+    st2, v2, _, it2 = lp_solve(
+        jnp.broadcast_to(G[:, M, None, :R2], (B, nd, R2, N)).reshape(-1, R2, N),
+        t[:, M, :, :R2].reshape(-1, R2),
+        chunk=lp_chunk,
+        careful=careful,
+    )
     status = jnp.concatenate([st1.reshape(B, M, nd), st2.reshape(B, 1, nd)], axis=1)
     value = jnp.concatenate([v1.reshape(B, M, nd), v2.reshape(B, 1, nd)], axis=1)
     it = jnp.concatenate([it1.reshape(B, -1), it2.reshape(B, -1)], axis=1)
     value = value * unit_factors(nd // 2, batch.dim, sc.mass, sc.length)[:, None, :]  # exact: powers of two
     out = afc_from_lp(status, value, batch.object_mask)
-    unitless = afc_from_lp(status, value / unit_factors(nd // 2, batch.dim, exact.mass, exact.length)[:, None, :],
-                           batch.object_mask)
+    unitless = afc_from_lp(
+        status, value / unit_factors(nd // 2, batch.dim, exact.mass, exact.length)[:, None, :], batch.object_mask
+    )
     out["quality_first_per_object"] = jnp.where(batch.object_mask, out["quality_first_per_object"], 0.0)
     out["quality_first_unitless"] = unitless["quality_first"]
     out["quality_second_unitless"] = unitless["quality_second"]

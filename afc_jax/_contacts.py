@@ -6,21 +6,21 @@ All functions act on one contact; vmap them for many.
 from __future__ import annotations
 
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 
-def perp(r: Float[Array, "2"]) -> Float[Array, "2"]:
+def perp(r: Float[Array, 2]) -> Float[Array, 2]:
     """Rotate a 2D vector by +90 degrees: (-r_y, r_x)."""
     return jnp.stack([-r[1], r[0]])
 
 
-def skew(r: Float[Array, "3"]) -> Float[Array, "3 3"]:
+def skew(r: Float[Array, 3]) -> Float[Array, "3 3"]:
     """The matrix (r x) with (r x) v = r x v."""
     z = jnp.zeros((), r.dtype)
     return jnp.array([[z, -r[2], r[1]], [r[2], z, -r[0]], [-r[1], r[0], z]])
 
 
-def point_jacobian(r: Float[Array, " d"]) -> Float[Array, "c q"]:
+def point_jacobian(r: Float[ArrayLike, " d"]) -> Float[Array, "c q"]:
     """D(r): velocity of the material point at lever r = p - p_i from the object's (v, w).
 
     2D: [I_2, perp(r)] (2 x 3); 3D: [I_3, -(r x)] (3 x 6). D(r)^T f is the wrench (f, r x f).
@@ -31,15 +31,15 @@ def point_jacobian(r: Float[Array, " d"]) -> Float[Array, "c q"]:
     return jnp.concatenate([jnp.eye(3, dtype=r.dtype), -skew(r)], axis=1)
 
 
-def tangent_basis(n: Float[Array, "3"]) -> tuple[Float[Array, "3"], Float[Array, "3"]]:
-    """t1 = unit(n x a), a = e_x unless |n_x| >= 0.9 (then e_y); t2 = n x t1 (the note's convention)."""
+def tangent_basis(n: Float[Array, 3]) -> tuple[Float[Array, 3], Float[Array, 3]]:
+    """t1 = unit(n x a), a = e_x unless |n_x| >= 0.9 (then e_y); t2 = n x t1 (the convention of ``docs/model.md``)."""
     a = jnp.where(jnp.abs(n[0]) >= 0.9, jnp.array([0.0, 1.0, 0.0], n.dtype), jnp.array([1.0, 0.0, 0.0], n.dtype))
     t1 = jnp.cross(n, a)
     t1 = t1 / jnp.linalg.norm(t1)
     return t1, jnp.cross(n, t1)
 
 
-def cone_edges(n: Float[Array, " d"], mu: Float[Array, ""], h: int) -> Float[Array, "d h"]:
+def cone_edges(n: Float[ArrayLike, " d"], mu: Float[ArrayLike, ""], h: int) -> Float[Array, "d h"]:
     """Edge vectors of the linearised friction cone, as columns (eq 5), on the cone's boundary.
 
     2D: n + mu t, n - mu t with t = perp(n) (h is ignored). 3D: n + mu (cos(2 pi k/h) t1 + sin(2 pi k/h) t2),

@@ -44,8 +44,9 @@ def build_DO(scene: SceneBatch) -> Float[Array, "Cc Mq"]:
     Di = jax.vmap(point_jacobian)(scene.contact_points - scene.positions[i])
     Dl = jax.vmap(point_jacobian)(scene.contact_points - scene.positions[l])
     mask = scene.contact_mask[:, None].astype(Di.dtype)
-    out = (jnp.einsum("tm,tcq->tcmq", _onehot(i, M, Di.dtype) * mask, Di)
-           - jnp.einsum("tm,tcq->tcmq", _onehot(l, M, Dl.dtype) * mask, Dl))
+    out = jnp.einsum("tm,tcq->tcmq", _onehot(i, M, Di.dtype) * mask, Di) - jnp.einsum(
+        "tm,tcq->tcmq", _onehot(l, M, Dl.dtype) * mask, Dl
+    )
     return out.reshape(C * c, M * q)
 
 
@@ -125,8 +126,9 @@ def build_DG(scene: SceneBatch) -> Float[Array, "Mq q"]:
     k = q - d
     lever = scene.positions - mass_centre(scene)
     D = jax.vmap(point_jacobian)(lever)  # (M, d, q)
-    low = jnp.broadcast_to(jnp.concatenate([jnp.zeros((k, d), D.dtype), jnp.eye(k, dtype=D.dtype)], axis=1),
-                           (D.shape[0], k, q))
+    low = jnp.broadcast_to(
+        jnp.concatenate([jnp.zeros((k, d), D.dtype), jnp.eye(k, dtype=D.dtype)], axis=1), (D.shape[0], k, q)
+    )
     blk = jnp.concatenate([D, low], axis=1) * scene.object_mask[:, None, None]
     return blk.reshape(-1, q)
 
@@ -170,29 +172,39 @@ def normalise(scene: SceneBatch) -> tuple[SceneBatch, Scales]:
     one = jnp.ones((), scene.masses.dtype)
     masses = jnp.where(inside, scene.masses / mass, one)
     k = 1 if scene.dim == 2 else 3
-    inertias = jnp.where(inside[:, None, None], scene.inertias / (mass * length ** 2),
-                         jnp.eye(k, dtype=scene.inertias.dtype))
-    out = eqx.tree_at(lambda s: (s.positions, s.masses, s.inertias, s.finger_points, s.contact_points), scene,
-                      (scene.positions / length, masses, inertias, scene.finger_points / length,
-                       scene.contact_points / length))
+    inertias = jnp.where(
+        inside[:, None, None], scene.inertias / (mass * length**2), jnp.eye(k, dtype=scene.inertias.dtype)
+    )
+    out = eqx.tree_at(
+        lambda s: (s.positions, s.masses, s.inertias, s.finger_points, s.contact_points),
+        scene,
+        (scene.positions / length, masses, inertias, scene.finger_points / length, scene.contact_points / length),
+    )
     return out, Scales(sc.centre, mass, length)
 
 
 class GraspMatrices(eqx.Module):
     """The matrices of eqs (3)-(8), (14) for a batch (leading axis B), padded."""
 
-    D_CB: Float[Array, "B Fc Mq"]
-    D_O: Float[Array, "B Cc Mq"]
-    D_B: Float[Array, "B Kc Mq"]
-    V: Float[Array, "B Kc Kh"]
-    M_B: Float[Array, "B Mq Mq"]
-    A: Float[Array, "B Cc Kc"]
-    D_G: Float[Array, "B Mq q"]
+    D_CB: Float[Array, "*b Fc Mq"]
+    D_O: Float[Array, "*b Cc Mq"]
+    D_B: Float[Array, "*b Kc Mq"]
+    V: Float[Array, "*b Kc Kh"]
+    M_B: Float[Array, "*b Mq Mq"]
+    A: Float[Array, "*b Cc Kc"]
+    D_G: Float[Array, "*b Mq q"]
 
 
 def _all_matrices(scene: SceneBatch) -> GraspMatrices:
-    return GraspMatrices(build_DCB(scene), build_DO(scene), build_DB(scene), build_V(scene), build_MB(scene),
-                         build_A(scene), build_DG(scene))
+    return GraspMatrices(
+        build_DCB(scene),
+        build_DO(scene),
+        build_DB(scene),
+        build_V(scene),
+        build_MB(scene),
+        build_A(scene),
+        build_DG(scene),
+    )
 
 
 @jax.jit

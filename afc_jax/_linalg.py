@@ -48,8 +48,9 @@ def solve(A: Float[Array, "P n n"], b: Float[Array, "P n"]) -> Float[Array, "P n
         bk = jax.lax.dynamic_index_in_dim(b, k, axis=1, keepdims=False)
         bp = jnp.take_along_axis(b, p[:, None], axis=1)[:, 0]
         b = b + (ek - ep) * (bp - bk)[:, None]
-        piv = jax.lax.dynamic_index_in_dim(jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False), k,
-                                           axis=1, keepdims=False)
+        piv = jax.lax.dynamic_index_in_dim(
+            jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False), k, axis=1, keepdims=False
+        )
         col = jax.lax.dynamic_index_in_dim(A, k, axis=2, keepdims=False)
         factor = jnp.where(rows[None, :] > k, col / piv[:, None], 0.0)  # (P, n)
         rk = jax.lax.dynamic_index_in_dim(A, k, axis=1, keepdims=False)

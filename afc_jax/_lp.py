@@ -7,7 +7,7 @@ Every program has the form
 with a small dense G (R x N).  The engine is a two-phase primal simplex method on a dense tableau,
 written for a whole batch at once with the batch as the last (contiguous) axis, so every step is a
 handful of fused element-wise operations over the batch rather than a small LAPACK call per program
-(see ``shared/notes/performance.md``).  Why simplex and not an interior point method: for programs
+(see ``docs/engine.md``).  Why simplex and not an interior point method: for programs
 of ~10 x 10 a pivot costs one rank-1 update of the tableau (~R N flops, no factorisation), the
 number of pivots is of the order of R, and the method returns an exact vertex, an exact
 infeasibility verdict (phase-I optimum > 0) and needs no starting point.
@@ -31,7 +31,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 OPTIMAL = 0
 INFEASIBLE = 1
@@ -169,8 +169,17 @@ def auto_chunk(R: int, N: int) -> int:
     return c
 
 
-def lp_solve(G, t, *, chunk: int | None = None, max_iter: int | None = None, bland_after: int | None = None,
-             tol: dict | None = None, careful: bool = False, return_basis: bool = False):
+def lp_solve(
+    G,
+    t,
+    *,
+    chunk: int | None = None,
+    max_iter: int | None = None,
+    bland_after: int | None = None,
+    tol: dict | None = None,
+    careful: bool = False,
+    return_basis: bool = False,
+):
     """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R).
 
     Runs chunks of ``chunk`` programs one after another (``lax.map``), each with its own simplex loop,
@@ -217,8 +226,8 @@ def default_tolerances(dtype) -> dict:
 
 
 def solve_lp(
-    G: Float[Array, "*batch r n"],
-    t: Float[Array, "*batch r"],
+    G: ArrayLike,
+    t: ArrayLike,
     *,
     chunk: int | None = None,
     max_iter: int | None = None,
@@ -227,14 +236,16 @@ def solve_lp(
 ) -> LPResult:
     """Solve ``min 1^T lam  s.t.  G lam = t, lam >= 0`` for every program of a batch.
 
-    G: (..., R, N), t: (..., R), any number of leading batch axes.  Zero rows and zero columns
-    (padding) are allowed and change nothing.  Returns an :class:`LPResult` with the same batch axes.
+    G: (..., R, N), t: (..., R), any number of leading batch axes (checked here, with a message). Zero rows
+    and zero columns (padding) are allowed and change nothing.  Returns an :class:`LPResult` with the same batch axes.
     ``max_iter`` caps the pivots (default ``10 (R + N) + 50``); programs that hit it get ``MAX_ITER``.
     """
     G = jnp.asarray(G)
     t = jnp.asarray(t, dtype=G.dtype)
     if G.ndim < 2 or t.shape != G.shape[:-1]:
-        raise ValueError(f"solve_lp: G has shape {G.shape} and t has shape {t.shape}; expected (..., R, N) and (..., R)")
+        raise ValueError(
+            f"solve_lp: G has shape {G.shape} and t has shape {t.shape}; expected (..., R, N) and (..., R)"
+        )
     if not jnp.issubdtype(G.dtype, jnp.floating):
         G = G.astype(jnp.result_type(float))
         t = t.astype(G.dtype)
@@ -246,7 +257,17 @@ def solve_lp(
     if unknown:
         raise TypeError(f"solve_lp: unknown tolerance(s) {sorted(unknown)}; expected some of {sorted(tol)}")
     tol.update({k: float(v) for k, v in tolerances.items()})
-    status, value, lam, it = _solve_jit(G.reshape(P, R, N), t.reshape(P, R), chunk=chunk, max_iter=max_iter,
-                                        bland_after=bland_after, tol_items=tuple(sorted(tol.items())))
-    return LPResult(status=status.reshape(batch), value=value.reshape(batch), lam=lam.reshape(batch + (N,)),
-                    iterations=it.reshape(batch))
+    status, value, lam, it = _solve_jit(
+        G.reshape(P, R, N),
+        t.reshape(P, R),
+        chunk=chunk,
+        max_iter=max_iter,
+        bland_after=bland_after,
+        tol_items=tuple(sorted(tol.items())),
+    )
+    return LPResult(
+        status=status.reshape(batch),
+        value=value.reshape(batch),
+        lam=lam.reshape(batch + (N,)),
+        iterations=it.reshape(batch),
+    )

@@ -16,8 +16,10 @@ Axes are applied in this order: object positions, finger objects, finger angles,
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 
+from ._afc import analyse_batch_impl
 from ._scene import SceneBatch
 
 FINGER_KINDS = ("finger_angle", "finger_azimuth", "finger_elevation", "finger_object")
@@ -72,6 +74,39 @@ def place(base: SceneBatch, radii, axes: tuple, v) -> SceneBatch:
         o = objs[f]
         points = points.at[f].set(positions[o] + radii[o] * u)
         normals = normals.at[f].set(-u)
-    return SceneBatch(positions, base.masses, base.inertias, base.object_mask, objs, points, normals, mu_f,
-                      base.finger_mask, base.contact_objects, c_points, c_normals, mu_c,
-                      base.contact_mask, dim=base.dim, friction_edges=base.friction_edges)
+    return SceneBatch(
+        positions,
+        base.masses,
+        base.inertias,
+        base.object_mask,
+        objs,
+        points,
+        normals,
+        mu_f,
+        base.finger_mask,
+        base.contact_objects,
+        c_points,
+        c_normals,
+        mu_c,
+        base.contact_mask,
+        dim=base.dim,
+        friction_edges=base.friction_edges,
+    )
+
+
+def place_all(base, radii, values, axes):
+    """Every placement of ``values`` (P, n_axes) as a batch of scenes, built on the device."""
+    return jax.vmap(place, in_axes=(None, None, None, 0))(base, radii, axes, values)
+
+
+def solve_placements(base, radii, values, axes, careful=False):
+    res = analyse_batch_impl(place_all(base, radii, values, axes), careful=careful)
+    undecided = ~(res.first_decided & res.second_decided)
+    return dict(
+        first_kind=res.first_per_object,
+        first_kind_all=res.first_kind,
+        second_kind=res.second_kind,
+        quality_first=res.quality_first,
+        quality_second=res.quality_second,
+        undecided=undecided,
+    )

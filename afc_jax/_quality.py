@@ -1,4 +1,4 @@
-"""Differentiable AFC quality: the note's Q for both kinds (eqs 13, 15), exact and smoothed.
+"""Differentiable AFC quality: the quality Q of ``docs/model.md`` for both kinds (eqs 13, 15), exact and smoothed.
 
 Exact: z(e) = min 1^T lam s.t. G lam = t, lam >= 0 is solved by the batched simplex engine; at the optimal
 basis B the dual y solves B^T y = c_B, and the sensitivity of the optimal value is
@@ -75,8 +75,11 @@ def _unit_normals(batch: SceneBatch) -> SceneBatch:
         norm = jnp.linalg.norm(jnp.where(jnp.any(n != 0, axis=-1, keepdims=True), n, 1.0), axis=-1, keepdims=True)
         return n / norm
 
-    return eqx.tree_at(lambda b: (b.finger_normals, b.contact_normals), batch,
-                       (unit(batch.finger_normals), unit(batch.contact_normals)))
+    return eqx.tree_at(
+        lambda b: (b.finger_normals, b.contact_normals),
+        batch,
+        (unit(batch.finger_normals), unit(batch.contact_normals)),
+    )
 
 
 class Quality(eqx.Module):
@@ -113,8 +116,9 @@ def _program_values(batch: SceneBatch, tau):
     return z.reshape(B, M1, nd) * factor[:, None, :], ok.reshape(B, M1, nd)
 
 
-def quality(batch: SceneBatch, tau: float | Float[Array, ""] | None = None,
-            softness: float | Float[Array, ""] | None = None) -> Quality:
+def quality(
+    batch: SceneBatch, tau: float | Float[Array, ""] | None = None, softness: float | Float[Array, ""] | None = None
+) -> Quality:
     """Q_first (per object and overall) and Q_second of every scene of ``batch``, differentiable.
 
     ``tau`` and ``softness`` are scalars or one value per scene (shape (B,)).
@@ -140,7 +144,9 @@ def quality(batch: SceneBatch, tau: float | Float[Array, ""] | None = None,
     B = z.shape[0]
     s = jnp.broadcast_to(jnp.asarray(tau if softness is None else softness, z.dtype), (B,))
     tiny = jnp.finfo(z.dtype).tiny
-    logz = jnp.log(jnp.maximum(jnp.where(ok, z, 1.0 / tiny), tiny))  # an unfinished relaxed program (none seen) is hopeless
+    logz = jnp.log(
+        jnp.maximum(jnp.where(ok, z, 1.0 / tiny), tiny)
+    )  # an unfinished relaxed program (none seen) is hopeless
     logz1 = jnp.where(mask[:, :, None], logz[:, :M], -jnp.inf)
 
     def log_softmax(x, axes):
@@ -152,8 +158,7 @@ def quality(batch: SceneBatch, tau: float | Float[Array, ""] | None = None,
     return Quality(per, first, jnp.exp(-log_softmax(logz[:, M], 1)))
 
 
-def quality_and_grad(batch: SceneBatch, kind: str = "second", tau: float | None = None,
-                     softness: float | None = None):
+def quality_and_grad(batch: SceneBatch, kind: str = "second", tau: float | None = None, softness: float | None = None):
     """(Q of ``kind`` ("first" or "second"), d Q / d scene): the gradient is a SceneBatch whose float fields
     (points, normals, mu, positions, masses, inertias) hold dQ/d(field) per scene; other fields are None."""
     if kind not in ("first", "second"):

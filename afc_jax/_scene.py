@@ -1,4 +1,4 @@
-"""Scenes: validation of the JSON scene format (``shared/notes/afc-math.md``), the batched scene pytree,
+"""Scenes: validation of the JSON scene format (``docs/model.md``), the batched scene pytree,
 and padding of mixed-size scenes into a few bucketed shapes.
 
 Validation is host-side and plain Python (it must name the field that is wrong); everything after
@@ -10,11 +10,12 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
+from collections.abc import Sequence
 
 import equinox as eqx
 import numpy as np
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import ArrayLike, Bool, Float, Int
 
 
 class SceneError(ValueError):
@@ -63,7 +64,7 @@ class Scene:
         return 2 if self.dim == 2 else self.friction_edges
 
     def to_json(self) -> dict:
-        """The scene in the note's JSON format."""
+        """The scene in the scene format of ``docs/model.md``."""
         objs = []
         for i in range(self.m):
             o: dict[str, Any] = {"position": self.positions[i].tolist(), "mass": float(self.masses[i])}
@@ -75,17 +76,29 @@ class Scene:
         if self.dim == 3:
             out["friction_edges"] = self.friction_edges
         out["objects"] = objs
-        out["fingers"] = [{"object": int(self.finger_objects[j]), "point": self.finger_points[j].tolist(),
-                           "normal": self.finger_normals[j].tolist(), "mu": float(self.finger_mu[j])}
-                          for j in range(self.n)]
-        out["object_contacts"] = [{"objects": [int(a) for a in self.contact_objects[t]],
-                                   "point": self.contact_points[t].tolist(),
-                                   "normal": self.contact_normals[t].tolist(), "mu": float(self.contact_mu[t])}
-                                  for t in range(self.r)]
+        out["fingers"] = [
+            {
+                "object": int(self.finger_objects[j]),
+                "point": self.finger_points[j].tolist(),
+                "normal": self.finger_normals[j].tolist(),
+                "mu": float(self.finger_mu[j]),
+            }
+            for j in range(self.n)
+        ]
+        out["object_contacts"] = [
+            {
+                "objects": [int(a) for a in self.contact_objects[t]],
+                "point": self.contact_points[t].tolist(),
+                "normal": self.contact_normals[t].tolist(),
+                "mu": float(self.contact_mu[t]),
+            }
+            for t in range(self.r)
+        ]
         return out
 
 
 # ----------------------------------------------------------------------------------------- validation
+
 
 def _is_number(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
@@ -98,8 +111,12 @@ MIN_POSITIVE = 1e-100
 
 
 def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) -> float:
-    if (type(x) is float and math.isfinite(x) and abs(x) <= MAX_MAGNITUDE
-            and (x >= MIN_POSITIVE if positive else (x >= 0 if nonneg else True))):
+    if (
+        type(x) is float
+        and math.isfinite(x)
+        and abs(x) <= MAX_MAGNITUDE
+        and (x >= MIN_POSITIVE if positive else (x >= 0 if nonneg else True))
+    ):
         return x  # fast path
     where = where + suffix
     if not _is_number(x):
@@ -115,11 +132,15 @@ def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) ->
     if nonneg and v < 0:
         raise SceneError(where, f"must be >= 0, got {v}")
     if abs(v) > MAX_MAGNITUDE:
-        raise SceneError(where, f"magnitude {v:.3g} is outside what afc-jax solves in float64 "
-                                f"(|x| <= {MAX_MAGNITUDE:g}): express the scene in other units")
+        raise SceneError(
+            where,
+            f"magnitude {v:.3g} is outside what afc-jax solves in float64 "
+            f"(|x| <= {MAX_MAGNITUDE:g}): express the scene in other units",
+        )
     if positive and v < MIN_POSITIVE:
-        raise SceneError(where, f"{v:.3g} is too small for float64 products (>= {MIN_POSITIVE:g}): "
-                                "express the scene in other units")
+        raise SceneError(
+            where, f"{v:.3g} is too small for float64 products (>= {MIN_POSITIVE:g}): express the scene in other units"
+        )
     return v
 
 
@@ -135,7 +156,7 @@ def _check_keys(d: dict, allowed: tuple[str, ...], where: str) -> None:
 _NUM = (float, int)
 
 
-def _vector(x, d: int, where: str, suffix: str = "") -> list[float]:
+def _vector(x, d: int, where: str, suffix: str = "") -> list:
     if type(x) is list and len(x) == d:  # fast path: plain finite numbers
         try:
             if all(type(c) in _NUM for c in x) and math.isfinite(math.fsum(x)) and max(map(abs, x)) <= MAX_MAGNITUDE:
@@ -150,7 +171,7 @@ def _vector(x, d: int, where: str, suffix: str = "") -> list[float]:
     return [_number(v, f"{where}[{k}]") for k, v in enumerate(x)]
 
 
-def _unit(x, d: int, where: str, suffix: str = "") -> list[float]:
+def _unit(x, d: int, where: str, suffix: str = "") -> list:
     v = _vector(x, d, where, suffix)
     norm = math.hypot(*v)
     if not norm > 1e-12:
@@ -229,7 +250,7 @@ CONTACT_KEYS = ("objects", "point", "normal", "mu")
 
 
 def parse_scene(data: Any) -> Scene:
-    """Validate one scene in the note's JSON format (a dict) and return a :class:`Scene`.
+    """Validate one scene in the scene format of ``docs/model.md`` (a dict) and return a :class:`Scene`.
 
     Raises :class:`SceneError` naming the field that is wrong. A dict of the form
     ``{"scene": {...}, ...}`` (as in the sample case files) is unwrapped.
@@ -295,9 +316,12 @@ def parse_scene(data: Any) -> Scene:
         cm.append(_number(_get(c, "mu", w), w, ".mu", nonneg=True))
     need = program_bytes(dim, m, len(fingers), len(contacts), int(h) if dim == 3 else 2)
     if need > MAX_SCENE_BYTES:
-        raise SceneError("", f"too large to analyse: its {(m + 1) * (12 if dim == 3 else 6)} linear programs need "
-                             f"about {need / 2**30:.1f} GiB (limit {MAX_SCENE_BYTES / 2**30:.0f} GiB; m = {m} objects, "
-                             f"{len(fingers)} fingers, {len(contacts)} object contacts)")
+        raise SceneError(
+            "",
+            f"too large to analyse: its {(m + 1) * (12 if dim == 3 else 6)} linear programs need "
+            f"about {need / 2**30:.1f} GiB (limit {MAX_SCENE_BYTES / 2**30:.0f} GiB; m = {m} objects, "
+            f"{len(fingers)} fingers, {len(contacts)} object contacts)",
+        )
     d = dim
     return Scene(
         dim=dim,
@@ -319,33 +343,40 @@ def parse_scene(data: Any) -> Scene:
 
 # ---------------------------------------------------------------------------------- batched pytree
 
+
 class SceneBatch(eqx.Module):
-    """A batch of scenes of one padded shape: leading axis B; sizes are static fields.
+    """A batch of scenes of one padded shape: leading batch axes ``*b`` (none for the one scene a builder
+    sees under ``jax.vmap``); sizes are static fields. Arrays are numpy on the host, jax inside jit.
 
     Padded objects, fingers and object contacts carry ``*_mask == False`` and change no verdict.
     """
 
-    positions: Float[Array, "B M d"]
-    masses: Float[Array, "B M"]
-    inertias: Float[Array, "B M k k"]
-    object_mask: Bool[Array, "B M"]
-    finger_objects: Int[Array, "B F"]
-    finger_points: Float[Array, "B F d"]
-    finger_normals: Float[Array, "B F d"]
-    finger_mu: Float[Array, "B F"]
-    finger_mask: Bool[Array, "B F"]
-    contact_objects: Int[Array, "B C 2"]
-    contact_points: Float[Array, "B C d"]
-    contact_normals: Float[Array, "B C d"]
-    contact_mu: Float[Array, "B C"]
-    contact_mask: Bool[Array, "B C"]
+    positions: Float[ArrayLike, "*b M d"]
+    masses: Float[ArrayLike, "*b M"]
+    inertias: Float[ArrayLike, "*b M k k"]
+    object_mask: Bool[ArrayLike, "*b M"]
+    finger_objects: Int[ArrayLike, "*b F"]
+    finger_points: Float[ArrayLike, "*b F d"]
+    finger_normals: Float[ArrayLike, "*b F d"]
+    finger_mu: Float[ArrayLike, "*b F"]
+    finger_mask: Bool[ArrayLike, "*b F"]
+    contact_objects: Int[ArrayLike, "*b C 2"]
+    contact_points: Float[ArrayLike, "*b C d"]
+    contact_normals: Float[ArrayLike, "*b C d"]
+    contact_mu: Float[ArrayLike, "*b C"]
+    contact_mask: Bool[ArrayLike, "*b C"]
     dim: int = eqx.field(static=True)
     friction_edges: int = eqx.field(static=True)
 
     @property
     def shape_key(self) -> tuple:
-        return (self.dim, self.friction_edges, self.positions.shape[1], self.finger_points.shape[1],
-                self.contact_points.shape[1])
+        return (
+            self.dim,
+            self.friction_edges,
+            self.positions.shape[1],
+            self.finger_points.shape[1],
+            self.contact_points.shape[1],
+        )
 
 
 def bucket_size(x: int) -> int:
@@ -358,8 +389,9 @@ def bucket_size(x: int) -> int:
     return b
 
 
-def pack(scenes: Sequence[Scene], *, M: int | None = None, F: int | None = None, C: int | None = None,
-         dtype=np.float64) -> SceneBatch:
+def pack(
+    scenes: Sequence[Scene], *, M: int | None = None, F: int | None = None, C: int | None = None, dtype=np.float64
+) -> SceneBatch:
     """Stack scenes of one dim (and one ``friction_edges`` in 3D) into a padded :class:`SceneBatch`."""
     if not scenes:
         raise ValueError("pack: no scenes")
@@ -374,24 +406,59 @@ def pack(scenes: Sequence[Scene], *, M: int | None = None, F: int | None = None,
     if F + C == 0:
         F = 1  # one masked finger slot: the LPs need at least one column (no contact: no AFC)
     B, d, k = len(scenes), dim, (1 if dim == 2 else 3)
-    pos = np.zeros((B, M, d)); mass = np.ones((B, M)); iner = np.tile(np.eye(k), (B, M, 1, 1))
+    pos = np.zeros((B, M, d))
+    mass = np.ones((B, M))
+    iner = np.tile(np.eye(k), (B, M, 1, 1))
     omask = np.zeros((B, M), bool)
-    fo = np.zeros((B, F), np.int32); fp = np.zeros((B, F, d)); fn = np.zeros((B, F, d)); fn[..., 0] = 1
-    fm = np.zeros((B, F)); fmask = np.zeros((B, F), bool)
-    co = np.zeros((B, C, 2), np.int32); co[..., 1] = min(1, M - 1)
-    cp = np.zeros((B, C, d)); cn = np.zeros((B, C, d)); cn[..., 0] = 1
-    cm = np.zeros((B, C)); cmask = np.zeros((B, C), bool)
+    fo = np.zeros((B, F), np.int32)
+    fp = np.zeros((B, F, d))
+    fn = np.zeros((B, F, d))
+    fn[..., 0] = 1
+    fm = np.zeros((B, F))
+    fmask = np.zeros((B, F), bool)
+    co = np.zeros((B, C, 2), np.int32)
+    co[..., 1] = min(1, M - 1)
+    cp = np.zeros((B, C, d))
+    cn = np.zeros((B, C, d))
+    cn[..., 0] = 1
+    cm = np.zeros((B, C))
+    cmask = np.zeros((B, C), bool)
     for b, s in enumerate(scenes):
         if s.m > M or s.n > F or s.r > C:
             raise ValueError(f"pack: scene {b} has (m, n, r) = {(s.m, s.n, s.r)}, larger than the padding {(M, F, C)}")
-        pos[b, :s.m] = s.positions; mass[b, :s.m] = s.masses; iner[b, :s.m] = s.inertias; omask[b, :s.m] = True
-        fo[b, :s.n] = s.finger_objects; fp[b, :s.n] = s.finger_points; fn[b, :s.n] = s.finger_normals
-        fm[b, :s.n] = s.finger_mu; fmask[b, :s.n] = True
-        co[b, :s.r] = s.contact_objects; cp[b, :s.r] = s.contact_points; cn[b, :s.r] = s.contact_normals
-        cm[b, :s.r] = s.contact_mu; cmask[b, :s.r] = True
+        pos[b, : s.m] = s.positions
+        mass[b, : s.m] = s.masses
+        iner[b, : s.m] = s.inertias
+        omask[b, : s.m] = True
+        fo[b, : s.n] = s.finger_objects
+        fp[b, : s.n] = s.finger_points
+        fn[b, : s.n] = s.finger_normals
+        fm[b, : s.n] = s.finger_mu
+        fmask[b, : s.n] = True
+        co[b, : s.r] = s.contact_objects
+        cp[b, : s.r] = s.contact_points
+        cn[b, : s.r] = s.contact_normals
+        cm[b, : s.r] = s.contact_mu
+        cmask[b, : s.r] = True
     f = lambda x: np.asarray(x, dtype)  # noqa: E731
-    return SceneBatch(f(pos), f(mass), f(iner), omask, fo, f(fp), f(fn), f(fm), fmask, co, f(cp), f(cn), f(cm),
-                      cmask, dim=dim, friction_edges=h)
+    return SceneBatch(
+        f(pos),
+        f(mass),
+        f(iner),
+        omask,
+        fo,
+        f(fp),
+        f(fn),
+        f(fm),
+        fmask,
+        co,
+        f(cp),
+        f(cn),
+        f(cm),
+        cmask,
+        dim=dim,
+        friction_edges=h,
+    )
 
 
 def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:

@@ -77,7 +77,7 @@ class SweepStore:
         self._lock = None
 
     # -- the writer's lock
-    def __enter__(self) -> "SweepStore":
+    def __enter__(self) -> SweepStore:
         self.chunks.mkdir(parents=True, exist_ok=True)
         fh = open(self.out / ".lock", "a+")
         try:
@@ -87,8 +87,10 @@ class SweepStore:
             holder = fh.read().strip() or "another process"
             fh.close()
             if e.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-                raise StoreBusy(f"{self.out}: another afc-jax sweep ({holder}) is writing this folder; wait for it "
-                                "to finish or use another output folder") from None
+                raise StoreBusy(
+                    f"{self.out}: another afc-jax sweep ({holder}) is writing this folder; wait for it "
+                    "to finish or use another output folder"
+                ) from None
             raise
         fh.seek(0)
         fh.truncate()
@@ -117,8 +119,9 @@ class SweepStore:
                 old = {}
             if old.get("hash") != self.digest:
                 if self.chunk_files():
-                    raise StoreConflict(f"{self.out}: holds chunks of a different spec; use another output folder or "
-                                    "remove it")
+                    raise StoreConflict(
+                        f"{self.out}: holds chunks of a different spec; use another output folder or remove it"
+                    )
             elif isinstance(old.get("chunk"), int) and old["chunk"] > 0:
                 return int(old["chunk"])
         return size
@@ -153,8 +156,10 @@ class SweepStore:
             elif meta.get("spec") != self.digest:
                 why = "belongs to another spec"
             elif (meta.get("chunk"), meta.get("start"), meta.get("stop")) != (k, start, stop):
-                why = (f"holds chunk {meta.get('chunk')} (placements {meta.get('start')}..{meta.get('stop')}), "
-                       f"not chunk {k} ({start}..{stop})")
+                why = (
+                    f"holds chunk {meta.get('chunk')} (placements {meta.get('start')}..{meta.get('stop')}), "
+                    f"not chunk {k} ({start}..{stop})"
+                )
             elif meta.get("sha256") != checksum(arrays):
                 why = "fails its checksum"
             elif set(keys) - set(arrays) or any(len(arrays[key]) != stop - start for key in keys):

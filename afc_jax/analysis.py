@@ -7,7 +7,7 @@ Scenes are grouped by bucketed shape (``_scene.group``), padded, and sent throug
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import jax
 import numpy as np
@@ -35,9 +35,21 @@ def _chunk_size(n: int, chunk_scenes: int, per_scene_bytes: int = 0) -> int:
     return min(b, cap)
 
 
-_SUMMARY = ("first_per_object", "first_per_object_decided", "first_kind", "first_decided", "second_kind",
-            "second_decided", "quality_first_per_object", "quality_first", "quality_second", "quality_first_unitless",
-            "quality_second_unitless", "rank_DB", "rank_DO")
+_SUMMARY = (
+    "first_per_object",
+    "first_per_object_decided",
+    "first_kind",
+    "first_decided",
+    "second_kind",
+    "second_decided",
+    "quality_first_per_object",
+    "quality_first",
+    "quality_second",
+    "quality_first_unitless",
+    "quality_second_unitless",
+    "rank_DB",
+    "rank_DO",
+)
 _DETAILS = ("z_first", "z_second", "status_first", "status_second", "iterations")
 
 
@@ -72,8 +84,9 @@ class Analyser:
     what is still undecided then is reported as undecided.
     """
 
-    def __init__(self, *, chunk_scenes: int = CHUNK_SCENES, progress: Callable[[int], None] | None = None,
-                 details: bool = True):
+    def __init__(
+        self, *, chunk_scenes: int = CHUNK_SCENES, progress: Callable[[int], None] | None = None, details: bool = True
+    ):
         self.details = details
         self.chunk_scenes = chunk_scenes
         self.progress = progress
@@ -91,7 +104,7 @@ class Analyser:
             per = program_bytes(dim, M, F, C, h)
             step = _chunk_size(len(members), self.chunk_scenes, per)
             for start in range(0, len(members), step):
-                part = members[start:start + step]
+                part = members[start : start + step]
                 chunk = [self.scenes[k] for k in part]
                 chunk += [chunk[0]] * (_chunk_size(len(part), step, per) - len(part))  # same shape
                 res = jax.device_get(analyse_batch(pack(chunk, M=M, F=F, C=C), careful=careful))
@@ -114,8 +127,13 @@ class Analyser:
         return out  # type: ignore[return-value]
 
 
-def analyse_arrays(scenes: Sequence[Scene], *, chunk_scenes: int = CHUNK_SCENES, details: bool = True,
-                   progress: Callable[[int], None] | None = None) -> list[dict]:
+def analyse_arrays(
+    scenes: Sequence[Scene],
+    *,
+    chunk_scenes: int = CHUNK_SCENES,
+    details: bool = True,
+    progress: Callable[[int], None] | None = None,
+) -> list[dict]:
     """Analyse scenes; return, per scene, a dict of Python values (the fields of :class:`AFCResult`,
     unpadded; without ``details`` not the per-direction ones). ``progress(k)`` is called with the
     number of scenes finished in each chunk."""
@@ -154,20 +172,36 @@ def necessary_conditions(scene: Scene, rank_DB: int, rank_DO: int) -> dict:
 def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
     """JSON-ready verdicts for one scene (the ``afc-jax check --json`` record, without file/index)."""
     per_obj = [_verdict(h, d) for h, d in zip(row["first_per_object"], row["first_per_object_decided"])]
-    first = {"holds": _verdict(row["first_kind"], row["first_decided"]), "per_object": per_obj,
-             "quality": row["quality_first"], "quality_per_object": row["quality_first_per_object"],
-             "quality_unitless": row["quality_first_unitless"]}
-    second = {"holds": _verdict(row["second_kind"], row["second_decided"]), "quality": row["quality_second"],
-              "quality_unitless": row["quality_second_unitless"]}
+    first = {
+        "holds": _verdict(row["first_kind"], row["first_decided"]),
+        "per_object": per_obj,
+        "quality": row["quality_first"],
+        "quality_per_object": row["quality_first_per_object"],
+        "quality_unitless": row["quality_first_unitless"],
+    }
+    second = {
+        "holds": _verdict(row["second_kind"], row["second_decided"]),
+        "quality": row["quality_second"],
+        "quality_unitless": row["quality_second_unitless"],
+    }
     rank_DB, rank_DO = row["rank_DB"], row["rank_DO"]
-    out = {"dim": scene.dim, "m": scene.m, "n": scene.n, "r": scene.r,
-           "first_kind": first, "second_kind": second, "rank_DB": rank_DB, "rank_DO": rank_DO,
-           "necessary": necessary_conditions(scene, rank_DB, rank_DO)}
+    out = {
+        "dim": scene.dim,
+        "m": scene.m,
+        "n": scene.n,
+        "r": scene.r,
+        "first_kind": first,
+        "second_kind": second,
+        "rank_DB": rank_DB,
+        "rank_DO": rank_DO,
+        "necessary": necessary_conditions(scene, rank_DB, rank_DO),
+    }
     if row["undecided"]:
         codes = {c for zs in row["status_first"] for c in zs} | set(row["status_second"])
         bad = sorted(STATUS_NAMES[c] for c in codes if c not in (0, 1))
-        out["lp_warning"] = ("some linear programs did not converge (" + ", ".join(bad)
-                             + "); verdicts that depend on them are null")
+        out["lp_warning"] = (
+            "some linear programs did not converge (" + ", ".join(bad) + "); verdicts that depend on them are null"
+        )
     if details:
         out["z_first"] = [[_finite(v) for v in zs] for zs in row["z_first"]]
         out["z_second"] = [_finite(v) for v in row["z_second"]]
@@ -175,8 +209,13 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
     return out
 
 
-def analyse(scenes: Sequence[Scene | dict], *, details: bool = False, chunk_scenes: int = CHUNK_SCENES,
-            progress: Callable[[int], None] | None = None) -> list[dict]:
+def analyse(
+    scenes: Sequence[Scene | dict],
+    *,
+    details: bool = False,
+    chunk_scenes: int = CHUNK_SCENES,
+    progress: Callable[[int], None] | None = None,
+) -> list[dict]:
     """Verdicts for a list of scenes (:class:`Scene` objects or dicts in the scene format; a dict is
     validated first and a bad one raises :class:`SceneError` naming its index and field), as JSON-ready
     dicts (see :func:`report`)."""

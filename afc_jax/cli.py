@@ -26,9 +26,11 @@ def _table_row(rec: dict, width: int) -> str:
     per = "".join("?" if v is None else ("+" if v else "-") for v in fk["per_object"])
     nec = rec["necessary"]
     nec_ok = "ok" if nec["second_kind_fingers"]["holds"] and nec["second_kind_rank_DB"]["holds"] else "fails"
-    return (f"{head:<{width}} {rec['dim']}D {rec['m']:>2} {rec['n']:>3} {rec['r']:>3}  {_yn(fk['holds']):<4}"
-            f" {per:<8} {_fmt_q(fk['quality']):>9}  {_yn(sk['holds']):<4} {_fmt_q(sk['quality']):>9}"
-            f"  {rec['rank_DB']:>3} {rec['rank_DO']:>3}  {nec_ok}")
+    return (
+        f"{head:<{width}} {rec['dim']}D {rec['m']:>2} {rec['n']:>3} {rec['r']:>3}  {_yn(fk['holds']):<4}"
+        f" {per:<8} {_fmt_q(fk['quality']):>9}  {_yn(sk['holds']):<4} {_fmt_q(sk['quality']):>9}"
+        f"  {rec['rank_DB']:>3} {rec['rank_DO']:>3}  {nec_ok}"
+    )
 
 
 def table_header(width: int) -> str:
@@ -85,8 +87,13 @@ def cmd_sweep(args) -> int:
     from .plot import draw_scene
     from .sweep import SpecError, check_size, count_placements, load_spec, run_sweep
 
-    if _invalid("sweep", [("--memory-mb", args.memory_mb > 0 and _finite(args.memory_mb), "must be a positive number"),
-                          ("--samples", args.samples >= 0, f"must be an integer >= 0, got {args.samples}")]):
+    if _invalid(
+        "sweep",
+        [
+            ("--memory-mb", args.memory_mb > 0 and _finite(args.memory_mb), "must be a positive number"),
+            ("--samples", args.samples >= 0, f"must be an integer >= 0, got {args.samples}"),
+        ],
+    ):
         return 2
 
     try:
@@ -106,8 +113,10 @@ def cmd_sweep(args) -> int:
             print(f"afc-jax sweep: --slice {item!r}: expected NAME=VALUE with a number", file=sys.stderr)
             return 2
         if name not in [a[0] for a in axes[2:]] or len(axes) < 3:
-            print(f"afc-jax sweep: --slice {item!r}: {name!r} is not an axis after the first two of the spec",
-                  file=sys.stderr)
+            print(
+                f"afc-jax sweep: --slice {item!r}: {name!r} is not an axis after the first two of the spec",
+                file=sys.stderr,
+            )
             return 2
     total = count_placements(axes, samples)
     bar = None
@@ -116,8 +125,15 @@ def cmd_sweep(args) -> int:
 
         bar = tqdm(total=total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
     try:
-        summary = run_sweep(spec, args.out, memory_mb=args.memory_mb, samples_out=args.samples,
-                            progress=bar.update if bar else None, scheduler=args.scheduler, confirm=args.yes)
+        summary = run_sweep(
+            spec,
+            args.out,
+            memory_mb=args.memory_mb,
+            samples_out=args.samples,
+            progress=bar.update if bar else None,
+            scheduler=args.scheduler,
+            confirm=args.yes,
+        )
     except (SpecError, StoreBusy, RuntimeError, OSError) as e:
         print(f"afc-jax sweep: {e}", file=sys.stderr)
         return 2
@@ -132,8 +148,22 @@ def cmd_sweep(args) -> int:
         if len(summary["shape"]) >= 2:
             for kind in ("first", "second"):
                 heatmap(f"{args.out}/sweep.npz", kind, f"{args.out}/heatmap_{kind}.png", at=at)
-    print(_json.dumps({k: summary[k] for k in ("placements", "shape", "computed_now", "resumed_from_disk",
-                                                  "seconds_this_run", "placements_per_s_this_run", "counts")}))
+    print(
+        _json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "placements",
+                    "shape",
+                    "computed_now",
+                    "resumed_from_disk",
+                    "seconds_this_run",
+                    "placements_per_s_this_run",
+                    "counts",
+                )
+            }
+        )
+    )
     return 0
 
 
@@ -145,13 +175,17 @@ def cmd_optimise(args) -> int:
     from .optimise import optimise
     from .plot import convergence, draw_scene
 
-    if _invalid("optimise", [
+    if _invalid(
+        "optimise",
+        [
             ("--fingers", args.fingers >= 1, f"must be a positive number of fingers, got {args.fingers}"),
             ("--starts", args.starts >= 1, f"must be a positive integer, got {args.starts}"),
             ("--steps", args.steps >= 1, f"must be a positive integer, got {args.steps}"),
             ("--lr", args.lr > 0 and _finite(args.lr), f"must be a positive number, got {args.lr}"),
             ("--mu", args.mu is None or (args.mu >= 0 and _finite(args.mu)), f"mu must be >= 0, got {args.mu}"),
-            ("--seed", args.seed >= 0, f"must be an integer >= 0, got {args.seed}")]):
+            ("--seed", args.seed >= 0, f"must be an integer >= 0, got {args.seed}"),
+        ],
+    ):
         return 2
 
     try:
@@ -162,8 +196,9 @@ def cmd_optimise(args) -> int:
         print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
         return 2
     try:
-        out = optimise(scene, args.fingers, args.kind, starts=args.starts, steps=args.steps, seed=args.seed,
-                       lr=args.lr, mu=args.mu)
+        out = optimise(
+            scene, args.fingers, args.kind, starts=args.starts, steps=args.steps, seed=args.seed, lr=args.lr, mu=args.mu
+        )
     except SceneError as e:
         print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
         return 2
@@ -178,14 +213,35 @@ def cmd_optimise(args) -> int:
     convergence(out, d / "convergence.png")
     if best is None:
         (d / "best.json").unlink(missing_ok=True)
-        print(f"afc-jax optimise: no placement of {args.fingers} finger(s) with the {args.kind} kind of AFC was "
-              f"found in {args.starts} starts x {args.steps} steps; see {d / 'result.json'}", file=sys.stderr)
+        print(
+            f"afc-jax optimise: no placement of {args.fingers} finger(s) with the {args.kind} kind of AFC was "
+            f"found in {args.starts} starts x {args.steps} steps; see {d / 'result.json'}",
+            file=sys.stderr,
+        )
         return 1
     (d / "best.json").write_text(_json.dumps(best, indent=1) + "\n")
-    draw_scene(best, d / "grasp.png", title=f"best of {args.starts} starts: {args.kind} kind, "
-               f"Q = {out['best_quality']:.3g}")
-    print(_json.dumps({k: out[k] for k in ("kind", "fingers", "starts", "successes", "success_rate", "best_quality",
-                                            "best_first_kind", "best_second_kind", "search_s", "total_s")}))
+    draw_scene(
+        best, d / "grasp.png", title=f"best of {args.starts} starts: {args.kind} kind, Q = {out['best_quality']:.3g}"
+    )
+    print(
+        _json.dumps(
+            {
+                k: out[k]
+                for k in (
+                    "kind",
+                    "fingers",
+                    "starts",
+                    "successes",
+                    "success_rate",
+                    "best_quality",
+                    "best_first_kind",
+                    "best_second_kind",
+                    "search_s",
+                    "total_s",
+                )
+            }
+        )
+    )
     return 0
 
 
@@ -208,7 +264,7 @@ def _invalid(command: str, checks: list[tuple[str, bool, str]]) -> int:
     return 0
 
 
-def _finite(x: float) -> bool:
+def _finite(x: int | float) -> bool:
     return x == x and abs(x) != float("inf")
 
 
@@ -244,39 +300,63 @@ from its verified chunks when the same command is run again; one process writes 
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="afc-jax", description="Active force closure of multiple objects "
-                                     "(Harada & Kaneko 2002), batched in JAX.")
+    parser = argparse.ArgumentParser(
+        prog="afc-jax", description="Active force closure of multiple objects (Harada & Kaneko 2002), batched in JAX."
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     raw = argparse.RawDescriptionHelpFormatter
-    p = sub.add_parser("check", help="first- and second-kind AFC verdicts for every scene of .json/.jsonl files",
-                       epilog=CHECK_EPILOG, formatter_class=raw)
+    p = sub.add_parser(
+        "check",
+        help="first- and second-kind AFC verdicts for every scene of .json/.jsonl files",
+        epilog=CHECK_EPILOG,
+        formatter_class=raw,
+    )
     p.add_argument("files", nargs="+", metavar="FILE", help=".json (one scene), .jsonl (one per line), - (stdin)")
     p.add_argument("--json", action="store_true", help="one JSON object per scene on stdout (default: a table)")
     p.add_argument("--details", action="store_true", help="also report every z(e) and the LP pivot count")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p = sub.add_parser("sweep", help="verdicts over a grid (or random sample) of finger placements",
-                       epilog=SWEEP_EPILOG, formatter_class=raw)
+    p = sub.add_parser(
+        "sweep",
+        help="verdicts over a grid (or random sample) of finger placements",
+        epilog=SWEEP_EPILOG,
+        formatter_class=raw,
+    )
     p.add_argument("spec", metavar="SPEC.json")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (chunks, sweep.npz, sweep.json, heat maps)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output folder (chunks, sweep.npz, sweep.json, heat maps)"
+    )
     p.add_argument("--memory-mb", type=float, default=1024, help="memory budget that sets the chunk size")
     p.add_argument("--samples", type=int, default=1000, help="placements written to DIR/samples.jsonl")
-    p.add_argument("--slice", action="append", metavar="NAME=VALUE",
-                   help="heat maps of a grid with more than two axes: fix axis NAME at the grid value nearest "
-                        "VALUE (repeatable); axes not fixed are reduced by the maximum (default)")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="run the chunks on a Dask distributed cluster (e.g. tcp://host:8786); DIR must be shared")
+    p.add_argument(
+        "--slice",
+        action="append",
+        metavar="NAME=VALUE",
+        help="heat maps of a grid with more than two axes: fix axis NAME at the grid value nearest "
+        "VALUE (repeatable); axes not fixed are reduced by the maximum (default)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the chunks on a Dask distributed cluster (e.g. tcp://host:8786); DIR must be shared",
+    )
     p.add_argument("--yes", action="store_true", help="run a sweep beyond the size limit (10^8 placements, 20 GB)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = sub.add_parser("optimise", help="search finger placements that maximise the AFC quality of one kind")
-    p.add_argument("scene", metavar="SCENE.json", help="objects with radius and object contacts; its fingers are ignored")
+    p.add_argument(
+        "scene", metavar="SCENE.json", help="objects with radius and object contacts; its fingers are ignored"
+    )
     p.add_argument("--fingers", type=int, required=True, help="number of fingers to place")
     p.add_argument("--kind", choices=("first", "second"), default="second")
-    p.add_argument("--out", required=True, metavar="DIR", help="writes best.json, result.json, convergence.png, grasp.png")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="writes best.json, result.json, convergence.png, grasp.png"
+    )
     p.add_argument("--starts", type=int, default=128, help="random starts, optimised together in one batch")
     p.add_argument("--steps", type=int, default=300, help="Adam steps on the smoothed quality")
     p.add_argument("--lr", type=float, default=0.05)
-    p.add_argument("--mu", type=float, default=None,
-                   help="fingers' mu (default: the scene's fingers' or contacts' mean)")
+    p.add_argument(
+        "--mu", type=float, default=None, help="fingers' mu (default: the scene's fingers' or contacts' mean)"
+    )
     p.add_argument("--seed", type=int, default=0)
     return parser
 

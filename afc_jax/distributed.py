@@ -6,8 +6,8 @@
   the same operations as on one device, so results are bit-identical. Used whenever there are several
   local devices (``use_multi_device``). Pieces, because larger device slices (~4,000 placements and up)
   hung the XLA CPU runtime on two forced host CPU devices (jaxlib 0.10.2). The GPU path has not been run
-  here (no GPU was lent to this project).
-- Many machines: ``run_chunks_on_dask`` submits one task per missing chunk to a Dask distributed
+  on a GPU yet.
+- Many machines (``afc_jax._dask``): ``run_chunks_on_dask`` submits one task per missing chunk to a Dask distributed
   scheduler. Each task recomputes its chunk from the spec and writes ``DIR/chunks/chunk_K.npz`` itself
   (atomically: a temporary file, then a rename), so DIR must be a directory that every worker sees at the
   same path (a shared file system). A task whose worker dies is run again by the scheduler (Dask's
@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import functools
 import os
-from pathlib import Path
 
 import jax
 import numpy as np
+
+from ._placement import solve_placements as _solve_chunk_impl
 
 
 def local_devices() -> list:
@@ -48,24 +49,27 @@ def device_batch() -> int:
     return value
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _sharded_solver(devs: tuple, axes, careful: bool):
     """The chunk solver as one ``jax.shard_map`` over a one-axis mesh of ``devs``: placements split along
     the mesh axis, the scene and radii replicated, no communication."""
     from jax.sharding import Mesh, PartitionSpec
 
-    from .sweep import _solve_chunk_impl
-
     mesh = Mesh(np.array(devs), ("devices",))
     body = functools.partial(_solve_chunk_impl, axes=axes, careful=careful)
-    fn = jax.shard_map(body, mesh=mesh,
-                       in_specs=(PartitionSpec(), PartitionSpec(), PartitionSpec("devices")),
-                       out_specs=PartitionSpec("devices"), check_vma=False)
+    fn = jax.shard_map(
+        body,
+        mesh=mesh,
+        in_specs=(PartitionSpec(), PartitionSpec(), PartitionSpec("devices")),
+        out_specs=PartitionSpec("devices"),
+        check_vma=False,
+    )
     return mesh, jax.jit(fn)
 
 
-def solve_sharded(base, radii, values, axes, careful=False, devices: int | None = None,
-                  per_device: int | None = None) -> dict:
+def solve_sharded(
+    base, radii, values, axes, careful=False, devices: int | None = None, per_device: int | None = None
+) -> dict:
     """``_solve_chunk`` with the chunk's placements sharded over ``devices`` local devices (default all)
     with ``jax.sharding``: the chunk is cut into pieces of ``per_device`` placements per device (default
     2048, or ``AFC_JAX_DEVICE_BATCH``; the last piece padded with its first placement, so one shape and
@@ -90,52 +94,6 @@ def solve_sharded(base, radii, values, axes, careful=False, devices: int | None 
     b, r = jax.device_put((base, radii), rep)
     outs = []
     for k in range(pieces):
-        v = jax.device_put(padded[k * piece:(k + 1) * piece], split)
+        v = jax.device_put(padded[k * piece : (k + 1) * piece], split)
         outs.append(jax.device_get(fn(b, r, v)))
     return {key: np.concatenate([o[key] for o in outs])[:P] for key in outs[0]}
-
-
-def _dask_task(spec: dict, out: str, k: int, size: int) -> int:
-    """One chunk on a worker: skip it if a verified file is on disk, else compute and write it (the driver
-    holds the folder's lock; each worker writes only its own chunks). Returns placements done."""
-    from ._config import enable_compilation_cache
-    from ._store import SweepStore
-    from .sweep import RESULTS, _spec_hash, count_placements, load_spec, recompute_chunk
-
-    enable_compilation_cache()  # a restarted worker reuses the compiled solver
-    _, _, axes, samples, _ = load_spec(spec)
-    P = count_placements(axes, samples)
-    start, stop = k * size, min((k + 1) * size, P)
-    store = SweepStore(out, _spec_hash(spec))
-    if store.read_chunk(k, start, stop, RESULTS) is not None:
-        return 0
-    res = recompute_chunk(spec, k, size)
-    store.write_chunk(k, start, stop, res)
-    return int(len(res["undecided"]))
-
-
-def run_chunks_on_dask(address, spec: dict, out: Path, size: int, missing: list[int], progress=None,
-                       retries: int = 3) -> int:
-    """Run the ``missing`` chunks as tasks on the Dask scheduler at ``address`` (a string such as
-    ``tcp://host:8786``, or a ``distributed.Client``). Returns the placements computed by this run."""
-    try:
-        from distributed import Client, as_completed
-    except ImportError as e:  # pragma: no cover - the extra is not installed
-        raise RuntimeError("afc-jax sweep --scheduler needs dask distributed: pip install 'afc-jax[cluster]'") from e
-    try:
-        client = address if isinstance(address, Client) else Client(address)
-    except (OSError, ValueError) as e:  # OSError includes the connection timeout
-        raise RuntimeError(f"scheduler {address!r}: cannot connect: {e}") from None
-    try:
-        futures = [client.submit(_dask_task, spec, str(out), k, size, key=f"afc-chunk-{k}-{out.name}-{os.getpid()}",
-                                 retries=retries, pure=False) for k in missing]
-        done = 0
-        for fut in as_completed(futures):
-            n = fut.result()
-            done += n
-            if progress:
-                progress(n)
-        return done
-    finally:
-        if not isinstance(address, Client):
-            client.close()

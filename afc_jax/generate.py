@@ -1,4 +1,4 @@
-"""Scene generators (JSON dicts in the note's format): the paper's Section 6 cases, lines of discs,
+"""Scene generators (JSON dicts in the scene format): the paper's Section 6 cases, lines of discs,
 and random chains/trees of touching discs (2D) or spheres (3D) with random fingers.
 
 Geometry: an object contact ``{"objects": [i, l]}`` has its normal pointing into object i; a finger's
@@ -81,8 +81,17 @@ def _unit(rng, d):
     return v / np.linalg.norm(v)
 
 
-def random_scene(rng: np.random.Generator, dim: int, m: int, n: int, *, mu: float | None = None,
-                 per_contact_mu: bool = False, friction_edges: int = 8, degenerate: bool = False) -> dict:
+def random_scene(
+    rng: np.random.Generator,
+    dim: int,
+    m: int,
+    n: int,
+    *,
+    mu: float | None = None,
+    per_contact_mu: bool = False,
+    friction_edges: int = 8,
+    degenerate: bool = False,
+) -> dict:
     """Random touching discs/spheres (a random tree: each new object touches an earlier one) and n fingers
     at random points of the rims, normals inward. ``degenerate`` snaps directions to the axes (collinear
     chains, antipodal and repeated fingers), which makes many programs degenerate or rank-deficient."""
@@ -106,8 +115,9 @@ def random_scene(rng: np.random.Generator, dim: int, m: int, n: int, *, mu: floa
         p = int(rng.integers(k))
         u = direction()
         pos[k] = pos[p] + (radius[p] + radius[k]) * u
-        contacts.append({"objects": [p, k], "point": (pos[p] + radius[p] * u).tolist(), "normal": (-u).tolist(),
-                         "mu": mu_value()})
+        contacts.append(
+            {"objects": [p, k], "point": (pos[p] + radius[p] * u).tolist(), "normal": (-u).tolist(), "mu": mu_value()}
+        )
     fingers = []
     for _ in range(n):
         i = int(rng.integers(m))
@@ -121,24 +131,33 @@ def random_scene(rng: np.random.Generator, dim: int, m: int, n: int, *, mu: floa
             fingers.append(f)
             continue
         u = direction()
-        fingers.append({"object": i, "point": (pos[i] + radius[i] * u).tolist(), "normal": (-u).tolist(),
-                        "mu": mu_value()})
+        fingers.append(
+            {"object": i, "point": (pos[i] + radius[i] * u).tolist(), "normal": (-u).tolist(), "mu": mu_value()}
+        )
     objs = []
     for i in range(m):
         if dim == 2:
             inertia = 0.5 * mass[i] * radius[i] ** 2
         else:
             inertia = [0.4 * mass[i] * radius[i] ** 2] * 3
-        objs.append({"position": pos[i].tolist(), "mass": float(mass[i]), "inertia": inertia,
-                     "radius": float(radius[i])})
+        objs.append(
+            {"position": pos[i].tolist(), "mass": float(mass[i]), "inertia": inertia, "radius": float(radius[i])}
+        )
     scene = {"dim": dim, "objects": objs, "fingers": fingers, "object_contacts": contacts}
     if dim == 3:
         scene["friction_edges"] = friction_edges
     return scene
 
 
-def random_scenes(count: int, seed: int = 0, *, dims=(2, 3), m_range=(1, 4), degenerate_fraction: float = 0.2,
-                  per_contact_mu_fraction: float = 0.3) -> list[dict]:
+def random_scenes(
+    count: int,
+    seed: int = 0,
+    *,
+    dims=(2, 3),
+    m_range=(1, 4),
+    degenerate_fraction: float = 0.2,
+    per_contact_mu_fraction: float = 0.3,
+) -> list[dict]:
     """A reproducible mix of random scenes: m uniform in ``m_range``, n uniform in 1..3m+2 (2D), 1..3m+3 (3D)."""
     rng = np.random.default_rng(seed)
     out = []
@@ -146,8 +165,16 @@ def random_scenes(count: int, seed: int = 0, *, dims=(2, 3), m_range=(1, 4), deg
         dim = int(rng.choice(dims))
         m = int(rng.integers(m_range[0], m_range[1] + 1))
         n = int(rng.integers(1, (3 * m + 3 if dim == 2 else 3 * m + 4)))
-        out.append(random_scene(rng, dim, m, n, degenerate=bool(rng.random() < degenerate_fraction),
-                                per_contact_mu=bool(rng.random() < per_contact_mu_fraction)))
+        out.append(
+            random_scene(
+                rng,
+                dim,
+                m,
+                n,
+                degenerate=bool(rng.random() < degenerate_fraction),
+                per_contact_mu=bool(rng.random() < per_contact_mu_fraction),
+            )
+        )
     return out
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from collections.abc import Iterator
 
 import orjson  # about twice as fast as the standard library on scene files
 
@@ -40,7 +40,9 @@ def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, li
         try:  # the standard library reads what orjson refuses (1e999 as inf: then validation names it)
             obj = json.loads(text)
         except json.JSONDecodeError as e:  # and its message says where
-            return Record(file, index, error=f"scene {index}: malformed JSON: {e.msg} (line {lineno}, column {e.colno})")
+            return Record(
+                file, index, error=f"scene {index}: malformed JSON: {e.msg} (line {lineno}, column {e.colno})"
+            )
         except ValueError as e:
             return Record(file, index, error=f"scene {index}: malformed JSON: {e}")
     try:

@@ -2,8 +2,10 @@
 AFC quality of one kind, from many random starts in one jitted computation (``afc-jax optimise``).
 
 Each start takes one assignment of fingers to objects (the distinct assignments in turn, see
-``assignments``; kept fixed) and start directions of the fingers from their objects' centres: random, or in a quarter of the starts
-(``structured``) opposite one of the object's contacts (see ``initial_directions``); the directions (unconstrained vectors, normalised to unit length) are moved by Adam on
+``assignments``; kept fixed) and start directions of the fingers from their objects' centres: random, or
+in a quarter of the starts (``structured``) opposite one of the object's contacts (see
+``initial_directions``); the directions (unconstrained vectors, normalised to unit length) are moved by
+Adam on
 
     loss = -log Q_tau(kind)  +  w_collision * sum (penetration of a finger point into another object)^2,
 
@@ -89,9 +91,24 @@ def place_fingers(base: SceneBatch, radii, objs, u_raw) -> SceneBatch:
     norm = jnp.linalg.norm(u_raw, axis=-1, keepdims=True)
     u = u_raw / jnp.maximum(norm, 1e-12)
     points = base.positions[objs] + radii[objs][:, None] * u
-    return SceneBatch(base.positions, base.masses, base.inertias, base.object_mask, objs, points, -u, base.finger_mu,
-                      base.finger_mask, base.contact_objects, base.contact_points, base.contact_normals,
-                      base.contact_mu, base.contact_mask, dim=base.dim, friction_edges=base.friction_edges)
+    return SceneBatch(
+        base.positions,
+        base.masses,
+        base.inertias,
+        base.object_mask,
+        objs,
+        points,
+        -u,
+        base.finger_mu,
+        base.finger_mask,
+        base.contact_objects,
+        base.contact_points,
+        base.contact_normals,
+        base.contact_mu,
+        base.contact_mask,
+        dim=base.dim,
+        friction_edges=base.friction_edges,
+    )
 
 
 def _penetration(base, radii, objs, points, clearance):
@@ -129,7 +146,7 @@ def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, k
         return (u, state), (Q, u)
 
     (u, _), (Qs, us) = jax.lax.scan(step, (u0, opt.init(u0)), (taus, softs))
-    return u, Qs, us[every - 1::every]
+    return u, Qs, us[every - 1 :: every]
 
 
 @functools.partial(jax.jit, static_argnames=("careful",))
@@ -141,13 +158,28 @@ def _exact(base, radii, objs, u, clearance, careful=False):
 
 
 @float64
-def optimise(scene: dict, fingers: int, kind: str = "second", *, starts: int = 128, steps: int = 300,
-             seed: int = 0, lr: float = 0.05, tau0: float = 0.03, tau1: float = 1e-4, soft0: float = 0.5,
-             soft1: float = 0.02, structured: float = 0.25, mu: float | None = None,
-             clearance: float = 0.05, w_collision: float = 100.0, every: int = 10) -> dict:
+def optimise(
+    scene: dict,
+    fingers: int,
+    kind: str = "second",
+    *,
+    starts: int = 128,
+    steps: int = 300,
+    seed: int = 0,
+    lr: float = 0.05,
+    tau0: float = 0.03,
+    tau1: float = 1e-4,
+    soft0: float = 0.5,
+    soft1: float = 0.02,
+    structured: float = 0.25,
+    mu: float | None = None,
+    clearance: float = 0.05,
+    w_collision: float = 100.0,
+    every: int = 10,
+) -> dict:
     """Search ``fingers`` finger placements maximising Q of ``kind`` ("first" or "second").
 
-    Returns a dict: ``best`` (the best successful scene in the note's format, or None), its exact
+    Returns a dict: ``best`` (the best successful scene in the scene format, or None), its exact
     ``verdicts``, the ``success_rate`` over the starts, per-snapshot convergence (``steps``, best exact Q,
     fraction of starts that succeed), the smoothed Q history and the wall time of the jitted search.
     """
@@ -165,14 +197,17 @@ def optimise(scene: dict, fingers: int, kind: str = "second", *, starts: int = 1
     # smaller, tau 30x and softness 5x smaller from the start), which holds narrow AFC regions
     refine = np.arange(starts) % 2 == 1
     lrs = jnp.asarray(np.where(refine, lr / 5, lr))
-    taus = jnp.asarray(np.where(refine, np.geomspace(tau0 / 30, tau1 / 10, steps)[:, None],
-                                np.geomspace(tau0, tau1, steps)[:, None]))
-    softs = jnp.asarray(np.where(refine, np.geomspace(soft0 / 5, soft1 / 2, steps)[:, None],
-                                 np.geomspace(soft0, soft1, steps)[:, None]))
+    taus = jnp.asarray(
+        np.where(refine, np.geomspace(tau0 / 30, tau1 / 10, steps)[:, None], np.geomspace(tau0, tau1, steps)[:, None])
+    )
+    softs = jnp.asarray(
+        np.where(refine, np.geomspace(soft0 / 5, soft1 / 2, steps)[:, None], np.geomspace(soft0, soft1, steps)[:, None])
+    )
     every = max(1, min(every, steps))
     t0 = time.perf_counter()
-    u, Qs, snaps = _search(base, radii, objs, u0, taus, softs, lrs, clearance, w_collision, kind=kind, steps=steps,
-                           every=every)
+    u, Qs, snaps = _search(
+        base, radii, objs, u0, taus, softs, lrs, clearance, w_collision, kind=kind, steps=steps, every=every
+    )
     u = jax.block_until_ready(u)
     search_s = time.perf_counter() - t0
 
@@ -182,7 +217,8 @@ def optimise(scene: dict, fingers: int, kind: str = "second", *, starts: int = 1
         if bool(jnp.any(undecided)):
             res2, _, _ = _exact(base, radii, objs, uu, clearance, careful=True)
             res = jax.tree_util.tree_map(
-                lambda a, b: jnp.where(undecided.reshape((-1,) + (1,) * (a.ndim - 1)), b, a), res, res2)
+                lambda a, b: jnp.where(undecided.reshape((-1,) + (1,) * (a.ndim - 1)), b, a), res, res2
+            )
         holds = res.first_kind if kind == "first" else res.second_kind
         decided = res.first_decided if kind == "first" else res.second_decided
         Q = res.quality_first if kind == "first" else res.quality_second
@@ -196,21 +232,40 @@ def optimise(scene: dict, fingers: int, kind: str = "second", *, starts: int = 1
     res, ok, Q, batch = verdicts(u)
     total_s = time.perf_counter() - t0
     best = None
-    out = {"kind": kind, "fingers": fingers, "starts": starts, "steps": steps, "seed": seed, "mu": mu,
-           "success_rate": float(ok.mean()), "successes": int(ok.sum()), "search_s": round(search_s, 3),
-           "total_s": round(total_s, 3), "convergence": conv,
-           "smoothed_Q_best_per_step": np.asarray(Qs).max(axis=1).round(6).tolist(),
-           "first_kind_rate": float(np.asarray(res.first_kind).mean()),
-           "second_kind_rate": float(np.asarray(res.second_kind).mean())}
+    out = {
+        "kind": kind,
+        "fingers": fingers,
+        "starts": starts,
+        "steps": steps,
+        "seed": seed,
+        "mu": mu,
+        "success_rate": float(ok.mean()),
+        "successes": int(ok.sum()),
+        "search_s": round(search_s, 3),
+        "total_s": round(total_s, 3),
+        "convergence": conv,
+        "smoothed_Q_best_per_step": np.asarray(Qs).max(axis=1).round(6).tolist(),
+        "first_kind_rate": float(np.asarray(res.first_kind).mean()),
+        "second_kind_rate": float(np.asarray(res.second_kind).mean()),
+    }
     if ok.any():
         b = int(np.argmax(Q))
         s = template.to_json()
         for j, f in enumerate(s["fingers"]):
-            f.update(object=int(batch.finger_objects[b, j]), point=np.asarray(batch.finger_points[b, j]).tolist(),
-                     normal=np.asarray(batch.finger_normals[b, j]).tolist(), mu=mu)
+            f.update(
+                object=int(batch.finger_objects[b, j]),
+                point=np.asarray(batch.finger_points[b, j]).tolist(),
+                normal=np.asarray(batch.finger_normals[b, j]).tolist(),
+                mu=mu,
+            )
         best = s
-        out.update(best_start=b, best_quality=float(Q[b]),
-                   best_first_kind=bool(res.first_kind[b]), best_second_kind=bool(res.second_kind[b]),
-                   best_quality_first=float(res.quality_first[b]), best_quality_second=float(res.quality_second[b]))
+        out.update(
+            best_start=b,
+            best_quality=float(Q[b]),
+            best_first_kind=bool(res.first_kind[b]),
+            best_second_kind=bool(res.second_kind[b]),
+            best_quality_first=float(res.quality_first[b]),
+            best_quality_second=float(res.quality_second[b]),
+        )
     out["best"] = best
     return out

@@ -1,4 +1,5 @@
-"""Host-side pictures of sweeps (matplotlib, headless)."""
+"""Host-side pictures of sweeps and scenes (matplotlib's object API: no pyplot, so the caller's backend is
+never switched and no window opens)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,14 @@ from pathlib import Path
 import numpy as np
 
 
-UNITS = {"finger_angle": "deg", "finger_azimuth": "deg", "finger_elevation": "deg", "object_position": "length",
-         "finger_object": "object index", "mu": ""}
+UNITS = {
+    "finger_angle": "deg",
+    "finger_azimuth": "deg",
+    "finger_elevation": "deg",
+    "object_position": "length",
+    "finger_object": "object index",
+    "mu": "",
+}
 
 
 def _axes(data) -> list[dict]:
@@ -50,44 +57,53 @@ def reduce_grid(data, kind: str, at: dict | None = None):
     return Q, axes, ", ".join(reversed(how))
 
 
-def heatmap(npz_path: str | Path, kind: str, out_png: str | Path, *, at: dict | None = None) -> None:
+def heatmap(npz_path: str | Path, kind: str, out_png: str | Path | None = None, *, at: dict | None = None):
     """Quality of one kind ("first" or "second") over the first two axes of a grid sweep, with the AFC
     boundary (Q = 0 against Q > 0) drawn in white. Axes beyond the first two are sliced or maximised, see
-    ``reduce_grid``; the title says which."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    ``reduce_grid``; the title says which. A kind that holds nowhere is said so on the picture. Writes
+    ``out_png`` when given; returns the matplotlib Figure (displayable in a notebook)."""
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
     data = np.load(npz_path)
     Q, axes, how = reduce_grid(data, kind, at)
     x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
-    fig, ax = plt.subplots(figsize=(5.5, 4.7))
+    fig = Figure(figsize=(5.5, 4.7))
+    ax = fig.subplots()
     im = ax.pcolormesh(x, y, Q.T, shading="nearest", cmap="viridis")
     if (Q > 0).any() and (Q == 0).any():
         ax.contour(x, y, (Q.T > 0).astype(float), levels=[0.5], colors="w", linewidths=1.0)
+    elif not (Q > 0).any():
+        ax.text(
+            0.5,
+            0.5,
+            f"the {kind} kind holds nowhere\nin this sweep",
+            transform=ax.transAxes,
+            ha="center",
+            va="center",
+            color="w",
+            fontsize=12,
+            bbox=dict(facecolor="0.2", alpha=0.7, edgecolor="none"),
+        )
     fig.colorbar(im, ax=ax, label=f"Q_{kind}  (0: the {kind} kind does not hold)")
     ax.set_xlabel(_label(axes[0]))
     ax.set_ylabel(_label(axes[1]))
-    ax.set_title(f"{kind} kind of AFC: quality, white line = boundary" + (f"\n({how})" if how else ""),
-                 fontsize=10)
+    ax.set_title(f"{kind} kind of AFC: quality, white line = boundary" + (f"\n({how})" if how else ""), fontsize=10)
     fig.tight_layout()
-    fig.savefig(out_png, dpi=110)
-    plt.close(fig)
+    if out_png is not None:
+        fig.savefig(out_png, dpi=110)
+    return fig
 
 
 def marginals(npz_path: str | Path, out_png: str | Path) -> None:
     """For each axis of a grid sweep: the fraction of placements with each kind of AFC at each value of
     that axis (all other axes free), one panel per axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
     data = np.load(npz_path)
     axes = _axes(data)
     first, second = data["first_kind_all"], data["second_kind"]
-    fig, panels = plt.subplots(1, len(axes), figsize=(3.6 * len(axes), 3.2), squeeze=False)
+    fig = Figure(figsize=(3.6 * len(axes), 3.2))
+    panels = fig.subplots(1, len(axes), squeeze=False)
     for k, (ax, panel) in enumerate(zip(axes, panels[0])):
         other = tuple(i for i in range(first.ndim) if i != k)
         x = data[f"axis_{ax['name']}"]
@@ -100,18 +116,15 @@ def marginals(npz_path: str | Path, out_png: str | Path) -> None:
     panels[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
-    plt.close(fig)
 
 
 def convergence(result: dict, out_png: str | Path) -> None:
     """Convergence of ``afc-jax optimise``: the best smoothed Q over the starts at every step, and at every
     snapshot the best exact Q and the fraction of starts whose placement has the kind exactly."""
-    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.4))
+    fig = Figure(figsize=(9, 3.4))
+    (a, b) = fig.subplots(1, 2)
     sm = result["smoothed_Q_best_per_step"]
     a.semilogy(range(1, len(sm) + 1), sm, color="0.5", label="best smoothed Q_tau")
     conv = result["convergence"]
@@ -131,23 +144,21 @@ def convergence(result: dict, out_png: str | Path) -> None:
     fig.suptitle(f"{result['fingers']} fingers, {result['kind']} kind, {result['starts']} starts", fontsize=10)
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
-    plt.close(fig)
 
 
 def draw_scene(scene: dict, out_png: str | Path, *, title: str = "") -> None:
-    """Draw a scene in the note's format: objects (discs; spheres seen from +z), contact points, the
+    """Draw a scene in the scene format: objects (discs; spheres seen from +z), contact points, the
     friction-cone edges of every contact (2D exact edges; 3D: the cone's outline in the xy-plane) and the
     fingers as arrows along their normals."""
-    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
+    from matplotlib.patches import Circle
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig = Figure(figsize=(6, 4.5))
+    ax = fig.subplots()
     for i, o in enumerate(scene["objects"]):
         x, y = o["position"][:2]
         r = o.get("radius", 0.5)
-        ax.add_patch(plt.Circle((x, y), r, fill=False, lw=1.5, color="0.3"))
+        ax.add_patch(Circle((x, y), r, fill=False, lw=1.5, color="0.3"))
         ax.annotate(str(i), (x, y), ha="center", va="center", color="0.3")
     size = max(o.get("radius", 0.5) for o in scene["objects"])
 
@@ -176,4 +187,3 @@ def draw_scene(scene: dict, out_png: str | Path, *, title: str = "") -> None:
     ax.set_title(title or "scene: objects, contacts (blue), fingers (red) and friction cones")
     fig.tight_layout()
     fig.savefig(out_png, dpi=110)
-    plt.close(fig)

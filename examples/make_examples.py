@@ -13,10 +13,14 @@ HERE = Path(__file__).parent
 def spheres(dirs_per_object, mu=0.8, h=8):
     """Unit spheres in a line along x, touching; fingers at the given directions from each centre."""
     m = len(dirs_per_object)
-    objs = [{"position": [2.0 * i - (m - 1), 0.0, 0.0], "mass": 1.0, "inertia": [0.4, 0.4, 0.4], "radius": 1.0}
-            for i in range(m)]
-    contacts = [{"objects": [i, i + 1], "point": [2.0 * i - (m - 1) + 1.0, 0.0, 0.0], "normal": [-1.0, 0.0, 0.0],
-                 "mu": mu} for i in range(m - 1)]
+    objs = [
+        {"position": [2.0 * i - (m - 1), 0.0, 0.0], "mass": 1.0, "inertia": [0.4, 0.4, 0.4], "radius": 1.0}
+        for i in range(m)
+    ]
+    contacts = [
+        {"objects": [i, i + 1], "point": [2.0 * i - (m - 1) + 1.0, 0.0, 0.0], "normal": [-1.0, 0.0, 0.0], "mu": mu}
+        for i in range(m - 1)
+    ]
     fingers = []
     for i, dirs in enumerate(dirs_per_object):
         c = np.array(objs[i]["position"])
@@ -27,21 +31,30 @@ def spheres(dirs_per_object, mu=0.8, h=8):
 
 
 NOTE_EXAMPLE = {
-    "dim": 2, "friction_edges": 8,
-    "objects": [{"position": [0, 0], "mass": 1.0, "inertia": 0.5, "radius": 1.0},
-                {"position": [2, 0], "mass": 1.0, "inertia": 0.5, "radius": 1.0}],
-    "fingers": [{"object": 0, "point": [-1, 0], "normal": [1, 0], "mu": 1.0},
-                {"object": 1, "point": [3, 0], "normal": [-1, 0], "mu": 1.0},
-                {"object": 0, "point": [0, -1], "normal": [0, 1], "mu": 1.0}],
+    "dim": 2,
+    "friction_edges": 8,
+    "objects": [
+        {"position": [0, 0], "mass": 1.0, "inertia": 0.5, "radius": 1.0},
+        {"position": [2, 0], "mass": 1.0, "inertia": 0.5, "radius": 1.0},
+    ],
+    "fingers": [
+        {"object": 0, "point": [-1, 0], "normal": [1, 0], "mu": 1.0},
+        {"object": 1, "point": [3, 0], "normal": [-1, 0], "mu": 1.0},
+        {"object": 0, "point": [0, -1], "normal": [0, 1], "mu": 1.0},
+    ],
     "object_contacts": [{"objects": [0, 1], "point": [1, 0], "normal": [-1, 0], "mu": 1.0}],
 }
+
 
 def line3_three_fingers():
     """Three unit discs in a line, one finger per disc (found by sweeps/specs/line3_three_fingers.json):
     the second kind holds with three fingers, as eq (20) allows and unlike the paper's "four"."""
     scene = g.line_of_discs(3)
-    scene["fingers"] = [g.finger_on_disc(scene, 0, 232.5), g.finger_on_disc(scene, 1, 90.0),
-                        g.finger_on_disc(scene, 2, 307.5)]
+    scene["fingers"] = [
+        g.finger_on_disc(scene, 0, 232.5),
+        g.finger_on_disc(scene, 1, 90.0),
+        g.finger_on_disc(scene, 2, 307.5),
+    ]
     return scene
 
 

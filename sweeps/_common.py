@@ -24,11 +24,14 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python {platform.python_version()}"
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python {platform.python_version()}"
+    )
 
 
-def run_spec(spec: dict | str | Path, name: str, *, slices: dict | None = None, samples: int = 100,
-             keep_npz_mb: float = 2.0) -> dict:
+def run_spec(
+    spec: dict | str | Path, name: str, *, slices: dict | None = None, samples: int = 100, keep_npz_mb: float = 2.0
+) -> dict:
     """Run ``afc-jax sweep`` (the command a user runs) on ``spec`` into a scratch folder and copy into
     ``results/<name>/``: the pictures, sweep.json, samples.jsonl (``samples`` placements) and sweep.npz
     when it is under ``keep_npz_mb``. Returns the sweep summary."""
@@ -44,8 +47,11 @@ def run_spec(spec: dict | str | Path, name: str, *, slices: dict | None = None, 
             cmd += ["--slice", f"{k}={v}"]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         for f in sorted(Path(tmp, "out").iterdir()):
-            if f.suffix in (".png", ".jsonl") or f.name == "sweep.json" or (
-                    f.name == "sweep.npz" and f.stat().st_size < keep_npz_mb * 2**20):
+            if (
+                f.suffix in (".png", ".jsonl")
+                or f.name == "sweep.json"
+                or (f.name == "sweep.npz" and f.stat().st_size < keep_npz_mb * 2**20)
+            ):
                 shutil.copy(f, out / f.name)
     (out / "spec.json").write_text(json.dumps(spec, indent=1) + "\n")
     return json.loads((out / "sweep.json").read_text())

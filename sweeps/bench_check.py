@@ -64,12 +64,15 @@ def main():
         subprocess.run(["afc-jax", "check", str(single)], stdout=subprocess.DEVNULL, env=env, check=True)
         warm_single = time.perf_counter() - t0
 
-    sub = scenes[:args.baseline]
+    sub = scenes[: args.baseline]
     t0 = time.perf_counter()
     ref = [oracle(s, all_values=True) for s in sub]  # every program, as afc-jax solves every program
     t_highs = time.perf_counter() - t0
-    agree = sum((o["first_kind"]["holds"], o["first_kind"]["per_object"], o["second_kind"]["holds"])
-                == (r["first_kind"], r["per_object"], r["second_kind"]) for o, r in zip(ours, ref))
+    agree = sum(
+        (o["first_kind"]["holds"], o["first_kind"]["per_object"], o["second_kind"]["holds"])
+        == (r["first_kind"], r["per_object"], r["second_kind"])
+        for o, r in zip(ours, ref)
+    )
     highs_rate = len(sub) / t_highs
     result = {
         "machine": machine(),
@@ -90,7 +93,7 @@ def main():
         "cold_start_single_scene_s": round(cold_single, 3),
         "warm_start_single_scene_s": round(warm_single, 3),
         "command": "afc-jax check --json --quiet scenes.jsonl (wall time of the whole process: import, JSON "
-                   "parsing, validation, compilation, solve, output)",
+        "parsing, validation, compilation, solve, output)",
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")

@@ -1,4 +1,4 @@
-"""A sweep on one device against the same sweep sharded over two host CPU devices (issue 5, item 1).
+"""A sweep on one device against the same sweep sharded over two host CPU devices.
 
     python sweeps/bench_devices.py [--spec sweeps/specs/line3_three_fingers.json] [--repeats 3] [--baseline 200]
 
@@ -36,12 +36,21 @@ def run(spec_path: str, out: Path, devices: int) -> dict:
     if devices > 1:
         env["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={devices}").strip()
     t0 = time.perf_counter()
-    subprocess.run(["afc-jax", "sweep", spec_path, "--out", str(out), "--quiet", "--samples", "0"], check=True,
-                   env=env, stdout=subprocess.DEVNULL, timeout=1800)
+    subprocess.run(
+        ["afc-jax", "sweep", spec_path, "--out", str(out), "--quiet", "--samples", "0"],
+        check=True,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        timeout=1800,
+    )
     wall = time.perf_counter() - t0
     s = json.loads((out / "sweep.json").read_text())
-    return {"wall_s": round(wall, 2), "solve_placements_per_s": s["placements_per_s_this_run"],
-            "process_placements_per_s": round(s["placements"] / wall, 1), "placements": s["placements"]}
+    return {
+        "wall_s": round(wall, 2),
+        "solve_placements_per_s": s["placements_per_s_this_run"],
+        "process_placements_per_s": round(s["placements"] / wall, 1),
+        "placements": s["placements"],
+    }
 
 
 def main():
@@ -75,7 +84,9 @@ def main():
     best = {d: max(x["solve_placements_per_s"] for x in v) for d, v in runs.items()}
     best_proc = {d: max(x["process_placements_per_s"] for x in v) for d, v in runs.items()}
     result = {
-        "machine": machine(), "spec": str(Path(args.spec).relative_to(ROOT)), "placements": runs[1][0]["placements"],
+        "machine": machine(),
+        "spec": str(Path(args.spec).relative_to(ROOT)),
+        "placements": runs[1][0]["placements"],
         "runs": {f"{d}_device{'s' if d > 1 else ''}": v for d, v in runs.items()},
         "bit_identical": bool(identical),
         "best_solve_placements_per_s": {str(d): v for d, v in best.items()},
@@ -83,7 +94,8 @@ def main():
         "speedup_2_devices_process": round(best_proc[2] / best_proc[1], 2),
         "highs_loop_placements_per_s": round(highs, 2),
         "ratio_vs_highs_solve": {str(d): round(v / highs, 1) for d, v in best.items()},
-        "command": "afc-jax sweep SPEC --out DIR --quiet --samples 0, with XLA_FLAGS=--xla_force_host_platform_device_count=2 for 2 devices",
+        "command": "afc-jax sweep SPEC --out DIR --quiet --samples 0, with "
+        "XLA_FLAGS=--xla_force_host_platform_device_count=2 for 2 devices",
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")

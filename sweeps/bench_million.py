@@ -62,14 +62,18 @@ def main():
             stamp = out / "spec.json"
             if total_chunks is None and stamp.exists():
                 try:
-                    total_chunks = -(-args.num ** 3 // json.loads(stamp.read_text())["chunk"])
+                    total_chunks = -(-(args.num**3) // json.loads(stamp.read_text())["chunk"])
                 except (ValueError, KeyError):
                     continue
             if total_chunks and len(list((out / "chunks").glob("chunk_*[0-9].npz"))) >= args.kill_at * total_chunks:
                 victims = [p.pid]
                 if timed:  # kill the sweep itself, so that /usr/bin/time reports its peak RSS
-                    victims = [int(x) for x in subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True,
-                                                               text=True).stdout.split()] or victims
+                    victims = [
+                        int(x)
+                        for x in subprocess.run(
+                            ["pgrep", "-P", str(p.pid)], capture_output=True, text=True
+                        ).stdout.split()
+                    ] or victims
                 for pid in victims:
                     os.kill(pid, signal.SIGKILL)
                 break
@@ -93,11 +97,19 @@ def main():
             same.append(all(np.array_equal(got[key], ref[key]) for key in ref))
         data = np.load(out / "sweep.npz")
         result = {
-            "machine": machine(), "placements": P, "chunk": chunk, "chunks": total_chunks,
-            "run1_killed_after_s": round(t1, 2), "run1_killed_by": err1.strip().splitlines()[0] if err1.strip() else "", "run1_chunks_written": written, "run1_partial_files_left": leftovers,
+            "machine": machine(),
+            "placements": P,
+            "chunk": chunk,
+            "chunks": total_chunks,
+            "run1_killed_after_s": round(t1, 2),
+            "run1_killed_by": err1.strip().splitlines()[0] if err1.strip() else "",
+            "run1_chunks_written": written,
+            "run1_partial_files_left": leftovers,
             "run1_peak_rss_mb": round(peak_kb(err1, timed) / 1024, 1),
-            "run2_s": round(t2, 2), "run2_peak_rss_mb": round(peak_kb(r2.stderr, timed) / 1024, 1),
-            "run2_computed_now": summary["computed_now"], "run2_resumed_from_disk": summary["resumed_from_disk"],
+            "run2_s": round(t2, 2),
+            "run2_peak_rss_mb": round(peak_kb(r2.stderr, timed) / 1024, 1),
+            "run2_computed_now": summary["computed_now"],
+            "run2_resumed_from_disk": summary["resumed_from_disk"],
             "nothing_twice_nothing_lost": summary["resumed_from_disk"] == min(written * chunk, P)
             and summary["computed_now"] + summary["resumed_from_disk"] == P,
             "recomputed_chunks_identical": same,

@@ -32,8 +32,10 @@ def spec_for(m: int, samples: int, seed: int = 0) -> dict:
     s = gen.line_of_discs(m)
     hosts = list(range(m)) + [0, m - 1]
     s["fingers"] = [gen.finger_on_disc(s, o, 90.0) for o in hosts]
-    axes = [{"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 2}}
-            for f in range(len(hosts))]
+    axes = [
+        {"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 2}}
+        for f in range(len(hosts))
+    ]
     return {"scene": s, "axes": axes, "samples": samples, "seed": seed}
 
 
@@ -74,13 +76,23 @@ def main():
         cold, _, recs = timed(spec_for(m, args.per_m), samples_out=args.baseline)
         warm, summary, _ = timed(spec_for(m, args.per_m, seed=1))
         t_h, agree = highs(recs)
-        rows_m.append({"m": m, "fingers": m + 2, "programs_per_placement": 6 * (m + 1), "placements": args.per_m,
-                       "cold_s": round(cold, 3), "warm_s": round(warm, 3),
-                       "us_per_placement_warm": round(1e6 * warm / args.per_m, 2),
-                       "highs_us_per_placement": round(1e6 * t_h, 1), "ratio_warm": round(t_h * args.per_m / warm, 1),
-                       "agreement_with_highs": agree, "chunk": summary["chunk"],
-                       "first_kind_fraction": round(summary["counts"]["first_kind"] / args.per_m, 4),
-                       "second_kind_fraction": round(summary["counts"]["second_kind"] / args.per_m, 4)})
+        rows_m.append(
+            {
+                "m": m,
+                "fingers": m + 2,
+                "programs_per_placement": 6 * (m + 1),
+                "placements": args.per_m,
+                "cold_s": round(cold, 3),
+                "warm_s": round(warm, 3),
+                "us_per_placement_warm": round(1e6 * warm / args.per_m, 2),
+                "highs_us_per_placement": round(1e6 * t_h, 1),
+                "ratio_warm": round(t_h * args.per_m / warm, 1),
+                "agreement_with_highs": agree,
+                "chunk": summary["chunk"],
+                "first_kind_fraction": round(summary["counts"]["first_kind"] / args.per_m, 4),
+                "second_kind_fraction": round(summary["counts"]["second_kind"] / args.per_m, 4),
+            }
+        )
         print(rows_m[-1], flush=True)
     _, _, recs = timed(spec_for(3, 1000, seed=7), samples_out=args.baseline)
     t_h3, _ = highs(recs)
@@ -89,31 +101,50 @@ def main():
         cold, summary, _ = timed(spec_for(3, batch, seed=2))
         warm, _, _ = timed(spec_for(3, batch, seed=3)) if batch <= 100_000 else (None, None, None)
         best = warm if warm is not None else cold
-        rows_b.append({"placements": batch, "chunk": summary["chunk"], "cold_s": round(cold, 3),
-                       "warm_s": round(warm, 3) if warm is not None else None,
-                       "us_per_placement": round(1e6 * best / batch, 2),
-                       "ratio_vs_highs": round(t_h3 * batch / best, 1)})
+        rows_b.append(
+            {
+                "placements": batch,
+                "chunk": summary["chunk"],
+                "cold_s": round(cold, 3),
+                "warm_s": round(warm, 3) if warm is not None else None,
+                "us_per_placement": round(1e6 * best / batch, 2),
+                "ratio_vs_highs": round(t_h3 * batch / best, 1),
+            }
+        )
         print(rows_b[-1], flush=True)
         batch *= 10
     out = RESULTS / "scaling"
     out.mkdir(parents=True, exist_ok=True)
-    result = {"machine": machine(), "highs_us_per_placement_m3": round(1e6 * t_h3, 1), "by_objects": rows_m,
-              "by_batch": rows_b, "command": "python sweeps/bench_scaling.py"}
+    result = {
+        "machine": machine(),
+        "highs_us_per_placement_m3": round(1e6 * t_h3, 1),
+        "by_objects": rows_m,
+        "by_batch": rows_b,
+        "command": "python sweeps/bench_scaling.py",
+    }
     (out / "scaling.json").write_text(json.dumps(result, indent=1) + "\n")
-    md = ["| m | fingers | LPs per placement | afc-jax us/placement (warm) | HiGHS us/placement | ratio | agree |",
-          "|---|---|---|---|---|---|---|"]
-    md += [f"| {r['m']} | {r['fingers']} | {r['programs_per_placement']} | {r['us_per_placement_warm']} | "
-           f"{r['highs_us_per_placement']} | {r['ratio_warm']}x | {r['agreement_with_highs']} |" for r in rows_m]
-    md += ["", "| placements (m = 3, 5 fingers) | chunk | cold s | warm s | us/placement | ratio vs HiGHS |",
-           "|---|---|---|---|---|---|"]
-    md += [f"| {r['placements']:,} | {r['chunk']} | {r['cold_s']} | {r['warm_s'] if r['warm_s'] is not None else '-'} | "
-           f"{r['us_per_placement']} | {r['ratio_vs_highs']}x |" for r in rows_b]
+    md = [
+        "| m | fingers | LPs per placement | afc-jax us/placement (warm) | HiGHS us/placement | ratio | agree |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {r['m']} | {r['fingers']} | {r['programs_per_placement']} | {r['us_per_placement_warm']} | "
+        f"{r['highs_us_per_placement']} | {r['ratio_warm']}x | {r['agreement_with_highs']} |"
+        for r in rows_m
+    ]
+    md += [
+        "",
+        "| placements (m = 3, 5 fingers) | chunk | cold s | warm s | us/placement | ratio vs HiGHS |",
+        "|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {r['placements']:,} | {r['chunk']} | {r['cold_s']} | {r['warm_s'] if r['warm_s'] is not None else '-'} | "
+        f"{r['us_per_placement']} | {r['ratio_vs_highs']}x |"
+        for r in rows_b
+    ]
     (out / "scaling.md").write_text(f"Machine: {result['machine']}\n\n" + "\n".join(md) + "\n")
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # a script: its own process, headless Agg by default
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(9.5, 3.8))
     ms = [r["m"] for r in rows_m]

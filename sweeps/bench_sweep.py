@@ -75,16 +75,23 @@ def main():
         robust.append(all((r["first_kind"], r["second_kind"]) == ref for r in (oracle(s, 0.97), oracle(s, 1.03))))
     agree_robust = sum(a == b for a, b, ok in zip(ours, theirs, robust) if ok)
     P = summary["placements"]
-    result = {"machine": machine(), "spec": str(Path(args.spec).relative_to(ROOT)), "placements": P,
-              "afc_jax_sweep_wall_s": round(wall, 2), "afc_jax_placements_per_s_wall": round(P / wall, 1),
-              "afc_jax_placements_per_s_solve": summary["placements_per_s_this_run"],
-              "highs_loop_placements": len(picks), "highs_loop_placements_per_s": round(len(picks) / t_highs, 2),
-              "ratio_wall": round(P / wall / (len(picks) / t_highs), 1),
-              "verdict_agreement_on_subsample": f"{agree}/{len(picks)}",
-              "robust_subsample": sum(robust), "verdict_agreement_on_robust_subsample": f"{agree_robust}/{sum(robust)}",
-              "first_kind_fraction": round(float(data["first_kind_all"].mean()), 4),
-              "second_kind_fraction": round(float(data["second_kind"].mean()), 4),
-              "command": "afc-jax sweep SPEC --out DIR --quiet (whole process: import, compile, solve, write)"}
+    result = {
+        "machine": machine(),
+        "spec": str(Path(args.spec).relative_to(ROOT)),
+        "placements": P,
+        "afc_jax_sweep_wall_s": round(wall, 2),
+        "afc_jax_placements_per_s_wall": round(P / wall, 1),
+        "afc_jax_placements_per_s_solve": summary["placements_per_s_this_run"],
+        "highs_loop_placements": len(picks),
+        "highs_loop_placements_per_s": round(len(picks) / t_highs, 2),
+        "ratio_wall": round(P / wall / (len(picks) / t_highs), 1),
+        "verdict_agreement_on_subsample": f"{agree}/{len(picks)}",
+        "robust_subsample": sum(robust),
+        "verdict_agreement_on_robust_subsample": f"{agree_robust}/{sum(robust)}",
+        "first_kind_fraction": round(float(data["first_kind_all"].mean()), 4),
+        "second_kind_fraction": round(float(data["second_kind"].mean()), 4),
+        "command": "afc-jax sweep SPEC --out DIR --quiet (whole process: import, compile, solve, write)",
+    }
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
 

@@ -57,20 +57,36 @@ def sweep_spec(name: str, samples: int) -> dict:
         s = line_of(6, 2)
         objs = [0, 1, 2, 3, 4, 5, 0, 5]
         s["fingers"] = [gen.finger_on_disc(s, i, 90.0) for i in objs]
-        axes = [{"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 360}}
-                for f in range(len(objs))]
+        axes = [
+            {"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 360}}
+            for f in range(len(objs))
+        ]
         return {"scene": s, "axes": axes, "samples": samples, "seed": 1}
     if name == "spheres3_sweep":
         s = line_of(3, 3)
         objs = [0, 0, 1, 1, 2, 2]
-        s["fingers"] = [{"object": i, "point": [s["objects"][i]["position"][0], 1.0, 0.0], "normal": [0.0, -1.0, 0.0],
-                         "mu": 1.0} for i in objs]
+        s["fingers"] = [
+            {"object": i, "point": [s["objects"][i]["position"][0], 1.0, 0.0], "normal": [0.0, -1.0, 0.0], "mu": 1.0}
+            for i in objs
+        ]
         axes = []
         for f in range(len(objs)):
-            axes.append({"name": f"az{f}", "kind": "finger_azimuth", "finger": f,
-                         "values": {"start": 0, "stop": 360, "num": 360}})
-            axes.append({"name": f"el{f}", "kind": "finger_elevation", "finger": f,
-                         "values": {"start": -89, "stop": 89, "num": 179}})
+            axes.append(
+                {
+                    "name": f"az{f}",
+                    "kind": "finger_azimuth",
+                    "finger": f,
+                    "values": {"start": 0, "stop": 360, "num": 360},
+                }
+            )
+            axes.append(
+                {
+                    "name": f"el{f}",
+                    "kind": "finger_elevation",
+                    "finger": f,
+                    "values": {"start": -89, "stop": 89, "num": 179},
+                }
+            )
         return {"scene": s, "axes": axes, "samples": samples, "seed": 2}
     return json.loads((ROOT / "sweeps" / "specs" / "line3_three_fingers.json").read_text())
 
@@ -101,8 +117,14 @@ def flops_per_scene(s: dict) -> float:
 
 
 def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
-    sizes = {"line3_check": 20000, "mixed_check": 5168, "mixed3d_check": 5168, "discs6_sweep": 20000,
-             "spheres3_sweep": 20000, "line3_grid_sweep": 110592}
+    sizes = {
+        "line3_check": 20000,
+        "mixed_check": 5168,
+        "mixed3d_check": 5168,
+        "discs6_sweep": 20000,
+        "spheres3_sweep": 20000,
+        "line3_grid_sweep": 110592,
+    }
     count = max(100, int(sizes[name] * scale))
     work = tmp / name
     work.mkdir()
@@ -124,8 +146,9 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
         path.write_text(json.dumps(spec))
         n_samples = min(baseline, count)
         cold = run(["afc-jax", "sweep", str(path), "--out", str(work / "cold"), "--quiet", "--samples", "0"], cache)
-        warm = run(["afc-jax", "sweep", str(path), "--out", str(work / "warm"), "--quiet", "--samples",
-                    str(n_samples)], cache)
+        warm = run(
+            ["afc-jax", "sweep", str(path), "--out", str(work / "warm"), "--quiet", "--samples", str(n_samples)], cache
+        )
         summary = json.loads((work / "warm" / "sweep.json").read_text())
         count = summary["placements"]
         solve_s = summary["seconds_this_run"]
@@ -137,18 +160,26 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
     t0 = time.perf_counter()
     ref = [oracle(scenes[k], all_values=True) for k in pick]
     t_highs = time.perf_counter() - t0
-    agree = sum((o["first_kind"]["holds"], o["first_kind"]["per_object"], o["second_kind"]["holds"]) == keys[k]
-                for o, k in zip(ref, pick))
+    agree = sum(
+        (o["first_kind"]["holds"], o["first_kind"]["per_object"], o["second_kind"]["holds"]) == keys[k]
+        for o, k in zip(ref, pick)
+    )
     highs_rate = len(pick) / t_highs
     programs = float(np.mean([2 * (3 if s["dim"] == 2 else 6) * (len(s["objects"]) + 1) for s in scenes]))
     flops = float(np.mean([flops_per_scene(s) for s in scenes]))
     row = {
-        "workload": name, "scenes": count, "programs_per_scene": round(programs, 1),
-        "afc_jax_cold_s": round(cold, 2), "afc_jax_warm_s": round(warm, 2),
-        "afc_jax_scenes_per_s_warm": round(count / warm, 1), "afc_jax_scenes_per_s_cold": round(count / cold, 1),
+        "workload": name,
+        "scenes": count,
+        "programs_per_scene": round(programs, 1),
+        "afc_jax_cold_s": round(cold, 2),
+        "afc_jax_warm_s": round(warm, 2),
+        "afc_jax_scenes_per_s_warm": round(count / warm, 1),
+        "afc_jax_scenes_per_s_cold": round(count / cold, 1),
         "afc_jax_programs_per_s_warm": round(count * programs / warm, 0),
-        "highs_loop_scenes": len(pick), "highs_loop_scenes_per_s": round(highs_rate, 2),
-        "ratio_warm": round(count / warm / highs_rate, 1), "ratio_cold": round(count / cold / highs_rate, 1),
+        "highs_loop_scenes": len(pick),
+        "highs_loop_scenes_per_s": round(highs_rate, 2),
+        "ratio_warm": round(count / warm / highs_rate, 1),
+        "ratio_cold": round(count / cold / highs_rate, 1),
         "agreement": f"{agree}/{len(pick)}",
         "flops_per_scene_estimate": round(flops, 0),
         "gflops_implied_warm": round(flops * count / warm / 1e9, 2),
@@ -161,7 +192,9 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default="line3_check,mixed_check,mixed3d_check,discs6_sweep,spheres3_sweep,line3_grid_sweep")
+    ap.add_argument(
+        "--only", default="line3_check,mixed_check,mixed3d_check,discs6_sweep,spheres3_sweep,line3_grid_sweep"
+    )
     ap.add_argument("--baseline", type=int, default=300, help="scenes per row timed through the HiGHS loop")
     ap.add_argument("--scale", type=float, default=1.0, help="fraction of each row's size (for a quick look)")
     ap.add_argument("--out", type=Path, default=OUT)
@@ -173,20 +206,35 @@ def main(argv=None) -> int:
             print(json.dumps(row), flush=True)
             rows.append(row)
     a.out.mkdir(parents=True, exist_ok=True)
-    result = {"machine": machine(), "command": "python sweeps/bench_workloads.py " + " ".join(argv or sys.argv[1:]),
-              "rows": rows}
+    result = {
+        "machine": machine(),
+        "command": "python sweeps/bench_workloads.py " + " ".join(argv or sys.argv[1:]),
+        "rows": rows,
+    }
     (a.out / "workloads.json").write_text(json.dumps(result, indent=1) + "\n")
-    lines = ["# The engine on users' workloads", "", f"Machine: {result['machine']}. Command: `{result['command']}`.",
-             "Whole `afc-jax` process, warm compilation cache (cold in brackets); the HiGHS loop in the same run.", "",
-             "| workload | scenes | afc-jax scenes/s | HiGHS scenes/s | ratio warm (cold) | programs/s | agreement | "
-             "GFLOP/s implied |", "|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# The engine on users' workloads",
+        "",
+        f"Machine: {result['machine']}. Command: `{result['command']}`.",
+        "Whole `afc-jax` process, warm compilation cache (cold in brackets); the HiGHS loop in the same run.",
+        "",
+        "| workload | scenes | afc-jax scenes/s | HiGHS scenes/s | ratio warm (cold) | programs/s | agreement | "
+        "GFLOP/s implied |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {r['workload']} | {r['scenes']} | {r['afc_jax_scenes_per_s_warm']} | "
-                     f"{r['highs_loop_scenes_per_s']} | {r['ratio_warm']}x ({r['ratio_cold']}x) | "
-                     f"{int(r['afc_jax_programs_per_s_warm'])} | {r['agreement']} | {r['gflops_implied_warm']} |")
-    lines += ["", "GFLOP/s implied: the flops a scene needs by the estimate (tableau entries x about 2R pivots x 2 per "
-              "program) times scenes per second; a 2-core CPU peaks near 40 GFLOP/s in float64, so the gap to the "
-              "machine's limit is the ratio of the two.", ""]
+        lines.append(
+            f"| {r['workload']} | {r['scenes']} | {r['afc_jax_scenes_per_s_warm']} | "
+            f"{r['highs_loop_scenes_per_s']} | {r['ratio_warm']}x ({r['ratio_cold']}x) | "
+            f"{int(r['afc_jax_programs_per_s_warm'])} | {r['agreement']} | {r['gflops_implied_warm']} |"
+        )
+    lines += [
+        "",
+        "GFLOP/s implied: the flops a scene needs by the estimate (tableau entries x about 2R pivots x 2 per "
+        "program) times scenes per second; a 2-core CPU peaks near 40 GFLOP/s in float64, so the gap to the "
+        "machine's limit is the ratio of the two.",
+        "",
+    ]
     (a.out / "README.md").write_text("\n".join(lines))
     return 0
 

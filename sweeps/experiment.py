@@ -1,4 +1,4 @@
-"""The paper's Section 7 experiment in MuJoCo (issue 6): writes results/experiment/.
+"""The paper's Section 7 experiment in MuJoCo: writes results/experiment/.
 
 Runs eq (21) on the second-kind grasp and on the first-kind grasp, for the paper's path (the mass
 centre 0.02 m to the left in 13 s and back in 13 s) and for the same path across the line of centres
@@ -49,30 +49,52 @@ def main(argv=None) -> int:
             s = res["summary"]
             summary["runs"][key] = s
             write_csv(out / f"trajectory_{key}.csv", res["trajectory"])
-            frame_strip(res, out / f"frames_{key}.png",
-                        times=tuple(np.linspace(0, args.duration, 5)),
-                        label=f"{gname.replace('_', ' ')} grasp, path {pname} (+ mass centre, x desired)")
-            print(f"{key}: AFC at t=0 first={s['afc_at_t0']['first_kind']} second={s['afc_at_t0']['second_kind']}; "
-                  f"max |p_G - p_Gd| {s['max_tracking_error_mm']:.3f} mm, max |theta_1 - theta_2| "
-                  f"{s['max_relative_rotation_deg']:.3f} deg, fingers off {s['samples_with_finger_off']}, "
-                  f"cylinders apart {s['samples_with_cylinders_apart']}/{s['samples']}, "
-                  f"wall {s['sim_wall_s']:.1f} s", flush=True)
+            frame_strip(
+                res,
+                out / f"frames_{key}.png",
+                times=tuple(np.linspace(0, args.duration, 5)),
+                label=f"{gname.replace('_', ' ')} grasp, path {pname} (+ mass centre, x desired)",
+            )
+            print(
+                f"{key}: AFC at t=0 first={s['afc_at_t0']['first_kind']} second={s['afc_at_t0']['second_kind']}; "
+                f"max |p_G - p_Gd| {s['max_tracking_error_mm']:.3f} mm, max |theta_1 - theta_2| "
+                f"{s['max_relative_rotation_deg']:.3f} deg, fingers off {s['samples_with_finger_off']}, "
+                f"cylinders apart {s['samples_with_cylinders_apart']}/{s['samples']}, "
+                f"wall {s['sim_wall_s']:.1f} s",
+                flush=True,
+            )
     # ablation: eq (21) alone (no shape term, no tip hold) on the second-kind grasp across the line
-    res = am.run_experiment(grasps["second_kind"], duration=args.duration, half_period=args.duration / 2,
-                            direction=PATHS["across"], controller_kw=dict(shape_stiffness=0.0, tip_stiffness=0.0))
+    res = am.run_experiment(
+        grasps["second_kind"],
+        duration=args.duration,
+        half_period=args.duration / 2,
+        direction=PATHS["across"],
+        controller_kw=dict(shape_stiffness=0.0, tip_stiffness=0.0),
+    )
     runs["second_kind_across_eq21_alone"] = res
     summary["runs"]["second_kind_across_eq21_alone"] = res["summary"]
     write_csv(out / "trajectory_second_kind_across_eq21_alone.csv", res["trajectory"])
     s = res["summary"]
-    print(f"second_kind_across_eq21_alone: max |p_G - p_Gd| {s['max_tracking_error_mm']:.3f} mm, max |theta_1 - theta_2| "
-          f"{s['max_relative_rotation_deg']:.3f} deg, cylinders apart {s['samples_with_cylinders_apart']}/{s['samples']}",
-          flush=True)
+    print(
+        f"second_kind_across_eq21_alone: max |p_G - p_Gd| {s['max_tracking_error_mm']:.3f} mm, max |theta_1 - theta_2| "
+        f"{s['max_relative_rotation_deg']:.3f} deg, cylinders apart {s['samples_with_cylinders_apart']}/{s['samples']}",
+        flush=True,
+    )
     write_csv(out / "trajectory.csv", runs["second_kind_left"]["trajectory"])
-    fig7({"second-kind grasp": runs["second_kind_left"], "first-kind grasp": runs["first_kind_left"]},
-         out / "fig7.png", title="Paper's path: mass centre 20 mm left in 13 s and back (eq 21)")
-    fig7({"second-kind grasp": runs["second_kind_across"], "first-kind grasp": runs["first_kind_across"],
-          "second-kind grasp, eq 21 alone": runs["second_kind_across_eq21_alone"]},
-         out / "contrast.png", title="Same path across the line of centres (upwards)")
+    fig7(
+        {"second-kind grasp": runs["second_kind_left"], "first-kind grasp": runs["first_kind_left"]},
+        out / "fig7.png",
+        title="Paper's path: mass centre 20 mm left in 13 s and back (eq 21)",
+    )
+    fig7(
+        {
+            "second-kind grasp": runs["second_kind_across"],
+            "first-kind grasp": runs["first_kind_across"],
+            "second-kind grasp, eq 21 alone": runs["second_kind_across_eq21_alone"],
+        },
+        out / "contrast.png",
+        title="Same path across the line of centres (upwards)",
+    )
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return 0
 

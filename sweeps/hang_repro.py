@@ -28,9 +28,12 @@ import jax.numpy as jnp
 
 
 def program(k: int):
-    ops = [lambda x: jnp.linalg.svd(x, compute_uv=False), jnp.linalg.inv,
-           lambda x: jnp.linalg.cholesky(x @ jnp.swapaxes(x, 1, 2) + 10 * jnp.eye(x.shape[1])),
-           lambda x: jnp.linalg.eigh(x + jnp.swapaxes(x, 1, 2))[0]]
+    ops = [
+        lambda x: jnp.linalg.svd(x, compute_uv=False),
+        jnp.linalg.inv,
+        lambda x: jnp.linalg.cholesky(x @ jnp.swapaxes(x, 1, 2) + 10 * jnp.eye(x.shape[1])),
+        lambda x: jnp.linalg.eigh(x + jnp.swapaxes(x, 1, 2))[0],
+    ]
 
     @jax.jit
     def f(xs):
@@ -67,8 +70,10 @@ def main(argv=None) -> int:
         f(xs + n * 1e-9).block_until_ready()
         n += 1
     done.set()
-    print(f"no hang in {n} calls ({a.calls} independent batched LAPACK calls of {a.batch} "
-          f"{a.size}x{a.size} matrices each, jax {jax.__version__}, {os.cpu_count()} CPUs)")
+    print(
+        f"no hang in {n} calls ({a.calls} independent batched LAPACK calls of {a.batch} "
+        f"{a.size}x{a.size} matrices each, jax {jax.__version__}, {os.cpu_count()} CPUs)"
+    )
     return 0
 
 

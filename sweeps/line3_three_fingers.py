@@ -8,6 +8,7 @@ Writes results/line3_three_fingers/.
 from _common import ROOT, run_spec
 
 if __name__ == "__main__":
-    s = run_spec(ROOT / "sweeps" / "specs" / "line3_three_fingers.json", "line3_three_fingers",
-                 slices={"angle_2": 307.5})
+    s = run_spec(
+        ROOT / "sweeps" / "specs" / "line3_three_fingers.json", "line3_three_fingers", slices={"angle_2": 307.5}
+    )
     print({k: s[k] for k in ("placements", "counts", "seconds_this_run")})

@@ -40,8 +40,9 @@ def spheres(centres, mu=0.8, h=8):
 def triangle():
     s = gen.chain_of_discs([(0.0, 0.0), (2.0, 0.0), (1.0, math.sqrt(3.0))])
     a, b = np.array([0.0, 0.0]), np.array([1.0, math.sqrt(3.0)])
-    s["object_contacts"].append({"objects": [0, 2], "point": ((a + b) / 2).tolist(),
-                                 "normal": (-(b - a) / 2).tolist(), "mu": 1.0})
+    s["object_contacts"].append(
+        {"objects": [0, 2], "point": ((a + b) / 2).tolist(), "normal": (-(b - a) / 2).tolist(), "mu": 1.0}
+    )
     return s
 
 
@@ -68,16 +69,28 @@ def sweep_count(scene, n, kind, samples, seed=0):
     d, m = s["dim"], len(s["objects"])
     o = s["objects"][0]
     p = (np.asarray(o["position"]) + np.eye(d)[0]).tolist()
-    s["fingers"] = [{"object": 0, "point": p, "normal": (-np.eye(d)[0]).tolist(), "mu": 1.0 if d == 2 else 0.8}
-                    for _ in range(n)]
+    s["fingers"] = [
+        {"object": 0, "point": p, "normal": (-np.eye(d)[0]).tolist(), "mu": 1.0 if d == 2 else 0.8} for _ in range(n)
+    ]
     axes = []
     for f in range(n):
         axes.append({"name": f"o{f}", "kind": "finger_object", "finger": f, "values": list(range(m))})
         if d == 2:
-            axes.append({"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 2}})
+            axes.append(
+                {"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 2}}
+            )
         else:
-            axes.append({"name": f"az{f}", "kind": "finger_azimuth", "finger": f, "values": {"start": 0, "stop": 360, "num": 2}})
-            axes.append({"name": f"el{f}", "kind": "finger_elevation", "finger": f, "values": {"start": -90, "stop": 90, "num": 2}})
+            axes.append(
+                {"name": f"az{f}", "kind": "finger_azimuth", "finger": f, "values": {"start": 0, "stop": 360, "num": 2}}
+            )
+            axes.append(
+                {
+                    "name": f"el{f}",
+                    "kind": "finger_elevation",
+                    "finger": f,
+                    "values": {"start": -90, "stop": 90, "num": 2},
+                }
+            )
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_sweep({"scene": s, "axes": axes, "samples": samples, "seed": seed}, tmp, samples_out=0)
     return summary["counts"]["first_kind" if kind == "first" else "second_kind"]
@@ -99,39 +112,75 @@ def main():
             found = None
             for n in range(max(1, low - 1), low + 5):
                 r = optimise(scene, n, kind, starts=args.starts, steps=args.steps)
-                tries.append({"fingers": n, "success_rate": r["success_rate"], "successes": r["successes"],
-                              "best_quality": r.get("best_quality", 0.0), "search_s": r["search_s"],
-                              "total_s": r["total_s"]})
+                tries.append(
+                    {
+                        "fingers": n,
+                        "success_rate": r["success_rate"],
+                        "successes": r["successes"],
+                        "best_quality": r.get("best_quality", 0.0),
+                        "search_s": r["search_s"],
+                        "total_s": r["total_s"],
+                    }
+                )
                 print(name, kind, tries[-1], flush=True)
                 if r["best"] is not None:
                     found = n
                     tag = f"{name.replace(' ', '_')}_{kind}"
                     (out / f"{tag}.json").write_text(json.dumps(r["best"], indent=1) + "\n")
-                    draw_scene(r["best"], out / f"{tag}.png",
-                               title=f"{name}: {kind} kind with {n} fingers, Q = {r['best_quality']:.3g}")
+                    draw_scene(
+                        r["best"],
+                        out / f"{tag}.png",
+                        title=f"{name}: {kind} kind with {n} fingers, Q = {r['best_quality']:.3g}",
+                    )
                     break
             checks = []
             if found is not None and args.sweep:
                 for n in range(low, found):
-                    checks.append({"fingers": n, "placements": args.sweep,
-                                   "with_the_kind": sweep_count(scene, n, kind, args.sweep)})
+                    checks.append(
+                        {
+                            "fingers": n,
+                            "placements": args.sweep,
+                            "with_the_kind": sweep_count(scene, n, kind, args.sweep),
+                        }
+                    )
                     print("  sweep", checks[-1], flush=True)
-            rows.append({"configuration": name, "dim": scene["dim"], "m": len(scene["objects"]),
-                         "r": len(scene["object_contacts"]), "kind": kind, "counting_bound": low,
-                         "minimum_found": found, "tries": tries, "sweep_checks_below": checks})
-    (out / "table.json").write_text(json.dumps({"machine": machine(), "starts": args.starts, "steps": args.steps,
-                                                "rows": rows}, indent=1) + "\n")
-    md = [f"Machine: {machine()}; {args.starts} random starts x {args.steps} Adam steps per try.", "",
-          "| configuration | m | r | kind | eqs 16-20 bound | minimum found | success rate at the minimum | "
-          "wall s (search) | below the minimum |", "|---|---|---|---|---|---|---|---|---|"]
+            rows.append(
+                {
+                    "configuration": name,
+                    "dim": scene["dim"],
+                    "m": len(scene["objects"]),
+                    "r": len(scene["object_contacts"]),
+                    "kind": kind,
+                    "counting_bound": low,
+                    "minimum_found": found,
+                    "tries": tries,
+                    "sweep_checks_below": checks,
+                }
+            )
+    (out / "table.json").write_text(
+        json.dumps({"machine": machine(), "starts": args.starts, "steps": args.steps, "rows": rows}, indent=1) + "\n"
+    )
+    md = [
+        f"Machine: {machine()}; {args.starts} random starts x {args.steps} Adam steps per try.",
+        "",
+        "| configuration | m | r | kind | eqs 16-20 bound | minimum found | success rate at the minimum | "
+        "wall s (search) | below the minimum |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         last = r["tries"][-1]
-        below = "; ".join(f"n={c['fingers']}: {c['with_the_kind']} of {c['placements']:,} random" for c in r["sweep_checks_below"])
+        below = "; ".join(
+            f"n={c['fingers']}: {c['with_the_kind']} of {c['placements']:,} random" for c in r["sweep_checks_below"]
+        )
         fails = [t for t in r["tries"] if t["fingers"] != r["minimum_found"]]
-        below = "; ".join(filter(None, [", ".join(f"n={t['fingers']}: optimiser 0/{args.starts}" for t in fails), below]))
-        md.append(f"| {r['configuration']} | {r['m']} | {r['r']} | {r['kind']} | n >= {r['counting_bound']} | "
-                  f"{r['minimum_found'] if r['minimum_found'] is not None else 'not found'} | "
-                  f"{last['success_rate']:.1%} | {last['total_s']:.1f} ({last['search_s']:.1f}) | {below or '-'} |")
+        below = "; ".join(
+            filter(None, [", ".join(f"n={t['fingers']}: optimiser 0/{args.starts}" for t in fails), below])
+        )
+        md.append(
+            f"| {r['configuration']} | {r['m']} | {r['r']} | {r['kind']} | n >= {r['counting_bound']} | "
+            f"{r['minimum_found'] if r['minimum_found'] is not None else 'not found'} | "
+            f"{last['success_rate']:.1%} | {last['total_s']:.1f} ({last['search_s']:.1f}) | {below or '-'} |"
+        )
     (out / "table.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))
 

@@ -29,30 +29,36 @@ def fractions(spec_file, num):
         wall = time.perf_counter() - t0
         d = np.load(f"{tmp}/sweep.npz")
         other = tuple(range(d["second_kind"].ndim - 1))
-        return {"mu": d["axis_mu"].round(3).tolist(), "placements_per_mu": int(np.prod(d["second_kind"].shape[:-1])),
-                "first_kind_fraction": d["first_kind_all"].mean(axis=other).round(5).tolist(),
-                "second_kind_fraction": d["second_kind"].mean(axis=other).round(5).tolist(),
-                "best_Q_first": d["quality_first"].max(axis=other).round(5).tolist(),
-                "best_Q_second": d["quality_second"].max(axis=other).round(5).tolist(),
-                "placements": summary["placements"], "seconds": round(wall, 2),
-                "undecided": summary["counts"]["undecided"]}
+        return {
+            "mu": d["axis_mu"].round(3).tolist(),
+            "placements_per_mu": int(np.prod(d["second_kind"].shape[:-1])),
+            "first_kind_fraction": d["first_kind_all"].mean(axis=other).round(5).tolist(),
+            "second_kind_fraction": d["second_kind"].mean(axis=other).round(5).tolist(),
+            "best_Q_first": d["quality_first"].max(axis=other).round(5).tolist(),
+            "best_Q_second": d["quality_second"].max(axis=other).round(5).tolist(),
+            "placements": summary["placements"],
+            "seconds": round(wall, 2),
+            "undecided": summary["counts"]["undecided"],
+        }
 
 
 def main():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # a script: its own process, headless Agg by default
 
     out = RESULTS / "mu_effect"
     out.mkdir(parents=True, exist_ok=True)
-    table = {"machine": machine(),
-             "line3_three_fingers": fractions("line3_three_fingers.json", 24),
-             "case2_end_fingers": fractions("case2_end_fingers.json", 120)}
+    table = {
+        "machine": machine(),
+        "line3_three_fingers": fractions("line3_three_fingers.json", 24),
+        "case2_end_fingers": fractions("case2_end_fingers.json", 120),
+    }
     (out / "mu_effect.json").write_text(json.dumps(table, indent=1) + "\n")
     fig, panels = plt.subplots(1, 2, figsize=(9, 3.6))
-    for panel, key, title in zip(panels, ("line3_three_fingers", "case2_end_fingers"),
-                                 ("three discs in a line, one finger per disc", "case 2: two end fingers")):
+    for panel, key, title in zip(
+        panels,
+        ("line3_three_fingers", "case2_end_fingers"),
+        ("three discs in a line, one finger per disc", "case 2: two end fingers"),
+    ):
         t = table[key]
         panel.plot(t["mu"], t["first_kind_fraction"], "o-", ms=3, label="first kind")
         panel.plot(t["mu"], t["second_kind_fraction"], "s-", ms=3, label="second kind")
@@ -63,8 +69,14 @@ def main():
     panels[0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "mu_effect.png", dpi=110)
-    print(json.dumps({k: (v if isinstance(v, str) else {kk: v[kk] for kk in ("placements", "seconds")})
-                      for k, v in table.items()}))
+    print(
+        json.dumps(
+            {
+                k: (v if isinstance(v, str) else {kk: v[kk] for kk in ("placements", "seconds")})
+                for k, v in table.items()
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -9,6 +9,5 @@ Writes results/spheres_fifth_finger/.
 from _common import ROOT, run_spec
 
 if __name__ == "__main__":
-    s = run_spec(ROOT / "sweeps" / "specs" / "spheres2_fifth_finger.json", "spheres_fifth_finger",
-                 slices={"sphere": 1})
+    s = run_spec(ROOT / "sweeps" / "specs" / "spheres2_fifth_finger.json", "spheres_fifth_finger", slices={"sphere": 1})
     print({k: s[k] for k in ("placements", "counts", "seconds_this_run")})

@@ -31,18 +31,24 @@ import faulthandler, sys
 faulthandler.dump_traceback_later({after}, exit=True, file=sys.stderr)
 """
 
-API = PRELUDE + """
+API = (
+    PRELUDE
+    + """
 import afc_jax
 from afc_jax import generate
 scenes = [afc_jax.parse_scene(s) for s in generate.random_scenes(5000, seed={seed})]
 reports = afc_jax.analyse(scenes)
 print(sum(r["second_kind"]["holds"] is True for r in reports))
 """
+)
 
-CLI = PRELUDE + """
+CLI = (
+    PRELUDE
+    + """
 from afc_jax.cli import main
 sys.exit(main({argv!r}))
 """
+)
 
 
 def mixed_file(path: Path, seed: int) -> None:
@@ -58,8 +64,10 @@ def sweep_spec(path: Path) -> None:
 
     scene = generate.line_of_discs(3)
     scene["fingers"] = [generate.finger_on_disc(scene, i, a) for i, a in [(0, 180.0), (1, 90.0), (2, 0.0)]]
-    axes = [{"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 24}}
-            for f in range(3)]
+    axes = [
+        {"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 24}}
+        for f in range(3)
+    ]
     path.write_text(json.dumps({"scene": scene, "axes": axes}))
 
 
@@ -71,21 +79,36 @@ def run_one(job: str, k: int, work: Path, timeout: float) -> dict:
         code = CLI.format(after=after, argv=["check", "--json", "--quiet", str(work / "mixed.jsonl")])
     else:
         out = work / f"sweep_{k}"
-        code = CLI.format(after=after, argv=["sweep", str(work / "spec.json"), "--out", str(out), "--quiet",
-                                              "--samples", "0"])
+        code = CLI.format(
+            after=after, argv=["sweep", str(work / "spec.json"), "--out", str(out), "--quiet", "--samples", "0"]
+        )
     env = {**os.environ, "AFC_JAX_CACHE_DIR": ""}  # compile afresh every run: the cold path is the one that hung
     t0 = time.perf_counter()
     try:
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env,
-                           cwd=ROOT)
+        p = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env, cwd=ROOT
+        )
         wall = time.perf_counter() - t0
         hung = "Timeout (0:" in p.stderr  # faulthandler's header
-        return {"job": job, "k": k, "rc": p.returncode, "hung": hung, "wall_s": round(wall, 2),
-                "stderr": p.stderr[-20000:] if (hung or p.returncode) else ""}
+        return {
+            "job": job,
+            "k": k,
+            "rc": p.returncode,
+            "hung": hung,
+            "wall_s": round(wall, 2),
+            "stderr": p.stderr[-20000:] if (hung or p.returncode) else "",
+        }
     except subprocess.TimeoutExpired as e:
-        return {"job": job, "k": k, "rc": None, "hung": True, "wall_s": timeout,
-                "stderr": (e.stderr or b"").decode(errors="replace")[-20000:] if isinstance(e.stderr, bytes)
-                else (e.stderr or "")}
+        return {
+            "job": job,
+            "k": k,
+            "rc": None,
+            "hung": True,
+            "wall_s": timeout,
+            "stderr": (e.stderr or b"").decode(errors="replace")[-20000:]
+            if isinstance(e.stderr, bytes)
+            else (e.stderr or ""),
+        }
 
 
 def main(argv=None) -> int:
@@ -115,10 +138,13 @@ def main(argv=None) -> int:
                 print(f"{job} {k}: rc={r['rc']} hung={r['hung']} {r['wall_s']} s", flush=True)
             walls = [r["wall_s"] for r in rows if not r["hung"]]
             summary["jobs"][job] = {
-                "runs": len(rows), "hangs": sum(r["hung"] for r in rows),
+                "runs": len(rows),
+                "hangs": sum(r["hung"] for r in rows),
                 "failures": sum((r["rc"] not in (0, None)) and not r["hung"] for r in rows),
-                "wall_s_min": min(walls, default=None), "wall_s_max": max(walls, default=None),
-                "wall_s_median": sorted(walls)[len(walls) // 2] if walls else None}
+                "wall_s_min": min(walls, default=None),
+                "wall_s_max": max(walls, default=None),
+                "wall_s_median": sorted(walls)[len(walls) // 2] if walls else None,
+            }
             (a.out / "stress.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(json.dumps(summary["jobs"]))
     return 1 if any(v["hangs"] or v["failures"] for v in summary["jobs"].values()) else 0

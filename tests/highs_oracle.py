@@ -28,8 +28,9 @@ def _edges(n, mu, h):
     t1 = np.cross(n, a)
     t1 /= np.linalg.norm(t1)
     t2 = np.cross(n, t1)
-    return np.stack([n + mu * (np.cos(2 * np.pi * k / h) * t1 + np.sin(2 * np.pi * k / h) * t2) for k in range(h)],
-                    axis=1)
+    return np.stack(
+        [n + mu * (np.cos(2 * np.pi * k / h) * t1 + np.sin(2 * np.pi * k / h) * t2) for k in range(h)], axis=1
+    )
 
 
 def matrices(scene: dict, mu_scale: float = 1.0) -> dict:
@@ -56,7 +57,7 @@ def matrices(scene: dict, mu_scale: float = 1.0) -> dict:
         blocks.append(Mi)
     MB = np.zeros((q * m, q * m))
     for i, Mi in enumerate(blocks):
-        MB[q * i:q * i + q, q * i:q * i + q] = Mi
+        MB[q * i : q * i + q, q * i : q * i + q] = Mi
     fingers = scene.get("fingers", [])
     contacts = scene.get("object_contacts", [])
     K = len(fingers) + len(contacts)
@@ -65,24 +66,24 @@ def matrices(scene: dict, mu_scale: float = 1.0) -> dict:
     DO = np.zeros((c * len(contacts), q * m))
     for j, f in enumerate(fingers):
         i = f["object"]
-        DB[c * j:c * j + c, q * i:q * i + q] = _jac(np.asarray(f["point"], float) - P[i])
-        V[c * j:c * j + c, h * j:h * j + h] = _edges(f["normal"], f["mu"] * mu_scale, h)
+        DB[c * j : c * j + c, q * i : q * i + q] = _jac(np.asarray(f["point"], float) - P[i])
+        V[c * j : c * j + c, h * j : h * j + h] = _edges(f["normal"], f["mu"] * mu_scale, h)
     for t, ct in enumerate(contacts):
         i, l = ct["objects"]
         p = np.asarray(ct["point"], float)
         row = slice(c * t, c * t + c)
-        DO[row, q * i:q * i + q] += _jac(p - P[i])
-        DO[row, q * l:q * l + q] -= _jac(p - P[l])
+        DO[row, q * i : q * i + q] += _jac(p - P[i])
+        DO[row, q * l : q * l + q] -= _jac(p - P[l])
         k = len(fingers) + t
-        DB[c * k:c * k + c] = DO[row]
-        V[c * k:c * k + c, h * k:h * k + h] = _edges(ct["normal"], ct["mu"] * mu_scale, h)
+        DB[c * k : c * k + c] = DO[row]
+        V[c * k : c * k + c, h * k : h * k + h] = _edges(ct["normal"], ct["mu"] * mu_scale, h)
     W = DB.T @ V
     AV = DO @ np.linalg.inv(MB) @ W
     pG = (mass[:, None] * P).sum(0) / mass.sum()
     DG = np.zeros((q * m, q))
     for i in range(m):
-        DG[q * i:q * i + d] = _jac(P[i] - pG)
-        DG[q * i + d:q * i + q, d:] = np.eye(q - d)
+        DG[q * i : q * i + d] = _jac(P[i] - pG)
+        DG[q * i + d : q * i + q, d:] = np.eye(q - d)
     return dict(q=q, m=m, W=W, AV=AV, blocks=blocks, MBDG=MB @ DG, DB=DB, DO=DO)
 
 
@@ -112,7 +113,7 @@ def oracle(scene: dict, mu_scale: float = 1.0, *, all_values: bool = False) -> d
     dirs = np.vstack([np.eye(q), -np.eye(q)])
     z_first, per_object = [], []
     for i in range(m):
-        G = np.vstack([W[q * i:q * i + q], AV])
+        G = np.vstack([W[q * i : q * i + q], AV])
         zs = []
         for e in dirs:
             t = np.concatenate([mats["blocks"][i] @ e, np.zeros(AV.shape[0])])
@@ -127,8 +128,9 @@ def oracle(scene: dict, mu_scale: float = 1.0, *, all_values: bool = False) -> d
         if not all_values and not np.isfinite(z_second[-1]):
             break
     second = bool(len(z_second) == 2 * q and np.all(np.isfinite(z_second)))
-    return dict(first_kind=all(per_object), per_object=per_object, second_kind=second, z_first=z_first,
-                z_second=z_second)
+    return dict(
+        first_kind=all(per_object), per_object=per_object, second_kind=second, z_first=z_first, z_second=z_second
+    )
 
 
 def rank(M: np.ndarray, rtol: float = 1e-9) -> int:

@@ -26,15 +26,15 @@ def test_matrices_match_numpy_reference(dim):
         F = batch.finger_points.shape[1]
         DB = np.asarray(mats.D_B[b])
         # unpadded blocks: finger rows 0..n, contact rows F..F+r
-        rows = np.r_[0:c * n, c * F:c * F + c * r]
-        np.testing.assert_allclose(DB[rows][:, :q * m], ref["DB"], atol=1e-12)
+        rows = np.r_[0 : c * n, c * F : c * F + c * r]
+        np.testing.assert_allclose(DB[rows][:, : q * m], ref["DB"], atol=1e-12)
         assert np.abs(np.delete(DB, rows, axis=0)).max(initial=0) == 0  # padding rows are zero
         W = np.asarray(mats.D_B[b].T @ mats.V[b])
         h = 2 if dim == 2 else 8
-        cols = np.r_[0:h * n, h * F:h * F + h * r]
-        np.testing.assert_allclose(W[:q * m][:, cols], ref["W"], atol=1e-12)
-        MB = np.asarray(mats.M_B[b])[:q * m, :q * m]
-        np.testing.assert_allclose(MB @ np.asarray(mats.D_G[b])[:q * m], ref["MBDG"], atol=1e-12)
+        cols = np.r_[0 : h * n, h * F : h * F + h * r]
+        np.testing.assert_allclose(W[: q * m][:, cols], ref["W"], atol=1e-12)
+        MB = np.asarray(mats.M_B[b])[: q * m, : q * m]
+        np.testing.assert_allclose(MB @ np.asarray(mats.D_G[b])[: q * m], ref["MBDG"], atol=1e-12)
         # D_O D_G = 0: a rigid motion of the group keeps every object contact (why eq 15 drops A V lam = 0)
         np.testing.assert_allclose(np.asarray(mats.D_O[b] @ mats.D_G[b]), 0, atol=1e-12)
         # A = D_O M^-1 D_B^T
@@ -69,7 +69,7 @@ def test_cone_edges_lie_on_the_cone(dim, h):
 
 
 def test_tangent_convention_switches_at_0_9():
-    t1, _ = afc_jax.tangent_basis(np.array([0.95, np.sqrt(1 - 0.95 ** 2), 0.0]))
+    t1, _ = afc_jax.tangent_basis(np.array([0.95, np.sqrt(1 - 0.95**2), 0.0]))
     np.testing.assert_allclose(np.asarray(t1), [0, 0, 1], atol=1e-12)  # n x e_y, normalised
     t1, _ = afc_jax.tangent_basis(np.array([0.0, 0.0, 1.0]))
     np.testing.assert_allclose(np.asarray(t1), [0, 1, 0], atol=1e-12)  # n x e_x

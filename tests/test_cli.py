@@ -52,8 +52,13 @@ def test_bundled_batch_with_errors(capsys):
 def test_console_script_runs():
     env = dict(os.environ, AFC_JAX_CACHE_DIR="")
     exe = [sys.executable, "-m", "afc_jax.cli"]
-    p = subprocess.run(exe + ["check", "--json", str(ROOT / "examples" / "paper_case2.json")],
-                       capture_output=True, text=True, env=env, timeout=300)
+    p = subprocess.run(
+        exe + ["check", "--json", str(ROOT / "examples" / "paper_case2.json")],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     rec = json.loads(p.stdout)
     assert rec["first_kind"]["holds"] is True and rec["second_kind"]["holds"] is False

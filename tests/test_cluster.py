@@ -42,11 +42,13 @@ def test_two_host_cpu_devices_shard_the_sweep_and_are_identical(reference, tmp_p
     path.write_text(json.dumps(SPEC))
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2", "AFC_JAX_DEVICE_BATCH": "999"}
     env.pop("AFC_JAX_MULTI_DEVICE", None)
-    code = ("import sys, jax, afc_jax, json; from afc_jax.sweep import run_sweep; import afc_jax.distributed as d; "
-            "assert len(jax.local_devices()) == 2 and d.use_multi_device(); calls = []; orig = d.solve_sharded; "
-            "d.solve_sharded = lambda *a, **k: (calls.append(a[2].shape[0]), orig(*a, **k))[1]; "
-            f"run_sweep(json.load(open({str(path)!r})), {str(tmp_path / 'out')!r}, memory_mb=120, samples_out=0); "
-            "assert len(calls) >= 2, calls; print('sharded chunks', calls)")
+    code = (
+        "import sys, jax, afc_jax, json; from afc_jax.sweep import run_sweep; import afc_jax.distributed as d; "
+        "assert len(jax.local_devices()) == 2 and d.use_multi_device(); calls = []; orig = d.solve_sharded; "
+        "d.solve_sharded = lambda *a, **k: (calls.append(a[2].shape[0]), orig(*a, **k))[1]; "
+        f"run_sweep(json.load(open({str(path)!r})), {str(tmp_path / 'out')!r}, memory_mb=120, samples_out=0); "
+        "assert len(calls) >= 2, calls; print('sharded chunks', calls)"
+    )
     r = subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=600, capture_output=True, text=True)
     assert "sharded chunks" in r.stdout
     same(reference, tmp_path / "out")
@@ -65,8 +67,10 @@ def test_device_batch_must_be_a_positive_integer(monkeypatch):
 
 def test_dask_cluster_with_a_worker_killed(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         out = tmp_path / "cluster"
         result = {}
 
@@ -102,7 +106,8 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
     path = tmp_path / "spec.json"
     path.write_text(json.dumps(SPEC))
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
-        assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--quiet",
-                     "--scheduler", "tcp://127.0.0.1:1"]) == 2
+        assert (
+            main(["sweep", str(path), "--out", str(tmp_path / "o"), "--quiet", "--scheduler", "tcp://127.0.0.1:1"]) == 2
+        )
     err = capsys.readouterr().err
     assert "scheduler 'tcp://127.0.0.1:1': cannot connect" in err

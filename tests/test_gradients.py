@@ -11,8 +11,17 @@ import afc_jax
 from afc_jax import generate as gen
 from afc_jax import quality, quality_and_grad
 
-FIELDS = ("positions", "masses", "inertias", "finger_points", "finger_normals", "finger_mu", "contact_points",
-          "contact_normals", "contact_mu")
+FIELDS = (
+    "positions",
+    "masses",
+    "inertias",
+    "finger_points",
+    "finger_normals",
+    "finger_mu",
+    "contact_points",
+    "contact_normals",
+    "contact_mu",
+)
 
 
 def scenes_for(dim, count, seed):
@@ -28,10 +37,17 @@ def scenes_for(dim, count, seed):
 def random_direction(batch, seed):
     """A random perturbation of every float field of the real (unpadded) entries; symmetric for inertias."""
     rng = np.random.default_rng(seed)
-    masks = {"positions": batch.object_mask, "masses": batch.object_mask, "inertias": batch.object_mask,
-             "finger_points": batch.finger_mask, "finger_normals": batch.finger_mask, "finger_mu": batch.finger_mask,
-             "contact_points": batch.contact_mask, "contact_normals": batch.contact_mask,
-             "contact_mu": batch.contact_mask}
+    masks = {
+        "positions": batch.object_mask,
+        "masses": batch.object_mask,
+        "inertias": batch.object_mask,
+        "finger_points": batch.finger_mask,
+        "finger_normals": batch.finger_mask,
+        "finger_mu": batch.finger_mask,
+        "contact_points": batch.contact_mask,
+        "contact_normals": batch.contact_mask,
+        "contact_mu": batch.contact_mask,
+    }
     v = {}
     for f in FIELDS:
         x = np.asarray(getattr(batch, f))
@@ -44,8 +60,9 @@ def random_direction(batch, seed):
 
 
 def moved(batch, v, h):
-    return eqx.tree_at(lambda b: [getattr(b, f) for f in FIELDS], batch,
-                       [jnp.asarray(getattr(batch, f)) + h * v[f] for f in FIELDS])
+    return eqx.tree_at(
+        lambda b: [getattr(b, f) for f in FIELDS], batch, [jnp.asarray(getattr(batch, f)) + h * v[f] for f in FIELDS]
+    )
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -95,8 +112,9 @@ def test_smoothed_quality_tends_to_exact():
     errs = []
     for tau in (1e-1, 1e-2, 1e-3, 1e-4):
         Qt = quality(batch, tau)
-        errs.append(max(float(jnp.max(jnp.abs(Qt.first - exact.first))),
-                        float(jnp.max(jnp.abs(Qt.second - exact.second)))))
+        errs.append(
+            max(float(jnp.max(jnp.abs(Qt.first - exact.first))), float(jnp.max(jnp.abs(Qt.second - exact.second))))
+        )
         assert jnp.all(jnp.isfinite(Qt.first)) and jnp.all(Qt.second > 0)
     assert errs[-1] < 1e-3 * max(float(exact.second.max()), 1e-3) + 1e-6
     assert errs == sorted(errs, reverse=True)

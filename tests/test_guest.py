@@ -39,8 +39,14 @@ print(json.dumps({
 
 def test_import_changes_nothing_and_the_api_answers_in_float64():
     cases = TESTS / "data" / "public.jsonl"
-    p = subprocess.run([sys.executable, "-c", SCRIPT, str(cases)], capture_output=True, text=True, cwd=ROOT,
-                       timeout=900, env={k: v for k, v in __import__("os").environ.items() if k != "JAX_ENABLE_X64"})
+    p = subprocess.run(
+        [sys.executable, "-c", SCRIPT, str(cases)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=900,
+        env={k: v for k, v in __import__("os").environ.items() if k != "JAX_ENABLE_X64"},
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     out = json.loads(p.stdout.splitlines()[-1])
     assert out["env_same"] and out["settings_same"] and out["x64"] is False
@@ -54,10 +60,16 @@ def test_import_changes_nothing_and_the_api_answers_in_float64():
 
 def test_cli_verdicts_equal_the_library_in_a_float32_process(tmp_path):
     cases = TESTS / "data" / "public.jsonl"
-    p = subprocess.run([sys.executable, "-m", "afc_jax.cli", "check", "--json", "--quiet", str(cases)],
-                       capture_output=True, text=True, cwd=ROOT, timeout=900)
+    p = subprocess.run(
+        [sys.executable, "-m", "afc_jax.cli", "check", "--json", "--quiet", str(cases)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=900,
+    )
     assert p.returncode == 0, p.stderr[-2000:]
     cli = [json.loads(line) for line in p.stdout.splitlines()]
     ref = [json.loads(line) for line in cases.read_text().splitlines() if line.strip()]
-    assert [[r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]] for r in cli] == \
-        [[r["first_kind"], r["per_object"], r["second_kind"]] for r in ref]
+    assert [[r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]] for r in cli] == [
+        [r["first_kind"], r["per_object"], r["second_kind"]] for r in ref
+    ]

@@ -41,7 +41,9 @@ def analyse_json(scenes):
 def robust_scenes(dim, count, seed, margin):
     """Scenes whose verdicts do not change when mu is scaled by 1 -+ margin (judged by afc_jax itself)."""
     scenes = gen.random_scenes(count, seed=seed, dims=(dim,))
-    keys = [[key_ours(r) for r in analyse_json([gen.scale_mu(s, f) for s in scenes])] for f in (1 - margin, 1, 1 + margin)]
+    keys = [
+        [key_ours(r) for r in analyse_json([gen.scale_mu(s, f) for s in scenes])] for f in (1 - margin, 1, 1 + margin)
+    ]
     return [s for k, s in enumerate(scenes) if keys[0][k] == keys[1][k] == keys[2][k]]
 
 
@@ -68,7 +70,7 @@ def test_translation_keeps_quality():
 
 
 def test_rigid_motion_3d_where_robust():
-    """In 3D the pyramid's orientation follows the note's fixed convention, not the body, so a rotation may
+    """In 3D the pyramid's orientation follows the fixed convention of docs/model.md, not the body, so a rotation may
     change a verdict next to the boundary; away from it (robust to mu +-12%) verdicts must not change."""
     rng = np.random.default_rng(3)
     scenes = robust_scenes(3, 150, seed=4, margin=0.12)

@@ -10,7 +10,7 @@ from afc_jax import INFEASIBLE, MAX_ITER, OPTIMAL, solve_lp
 
 def random_programs(rng, P, R, N):
     G = rng.normal(size=(P, R, N))
-    G[::2, R - 3:] = np.einsum("pij,pjk->pik", rng.normal(size=(G[::2].shape[0], 3, R - 3)), G[::2, :R - 3])
+    G[::2, R - 3 :] = np.einsum("pij,pjk->pik", rng.normal(size=(G[::2].shape[0], 3, R - 3)), G[::2, : R - 3])
     x = np.abs(rng.normal(size=(P, N))) * (rng.random((P, N)) < 0.5)
     t = np.einsum("prn,pn->pr", G, x)
     t[1::3] = rng.normal(size=t[1::3].shape)  # mostly infeasible

@@ -21,17 +21,26 @@ def mjcf_of_scene(scene: dict, finger_radius: float = 0.1) -> str:
     free objects, fixed spherical fingers just touching at the scene's finger points."""
     d = scene["dim"]
     out = ['<mujoco><option gravity="0 0 0" ccd_tolerance="1e-10" ccd_iterations="200"/><worldbody>']
+    mu = scene["object_contacts"][0]["mu"] if scene["object_contacts"] else 1
     for i, o in enumerate(scene["objects"]):
         p = list(o["position"]) + [0.0] * (3 - d)
         iner = [o["inertia"]] * 3 if d == 2 else o["inertia"]
-        shape = (f'type="cylinder" size="{o["radius"] + PEN} 0.5"' if d == 2 else f'type="sphere" size="{o["radius"] + PEN}"')
-        out.append(f'<body name="obj{i}" pos="{p[0]} {p[1]} {p[2]}"><freejoint/>'
-                   f'<inertial pos="0 0 0" mass="{o["mass"]}" diaginertia="{iner[0]} {iner[1]} {iner[2]}"/>'
-                   f'<geom name="obj{i}" {shape} friction="{scene["object_contacts"][0]["mu"] if scene["object_contacts"] else 1}"/></body>')
+        shape = (
+            f'type="cylinder" size="{o["radius"] + PEN} 0.5"' if d == 2 else f'type="sphere" size="{o["radius"] + PEN}"'
+        )
+        out.append(
+            f'<body name="obj{i}" pos="{p[0]} {p[1]} {p[2]}"><freejoint/>'
+            f'<inertial pos="0 0 0" mass="{o["mass"]}" diaginertia="{iner[0]} {iner[1]} {iner[2]}"/>'
+            f'<geom name="obj{i}" {shape} friction="{mu}"/></body>'
+        )
     for j, f in enumerate(scene["fingers"]):
-        p = np.array(list(f["point"]) + [0.0] * (3 - d)) - (finger_radius - PEN) * np.array(list(f["normal"]) + [0.0] * (3 - d))
-        out.append(f'<body name="finger{j}" pos="{p[0]} {p[1]} {p[2]}"><geom name="tip{j}" type="sphere" '
-                   f'size="{finger_radius}" friction="{f["mu"]}"/></body>')
+        p = np.array(list(f["point"]) + [0.0] * (3 - d)) - (finger_radius - PEN) * np.array(
+            list(f["normal"]) + [0.0] * (3 - d)
+        )
+        out.append(
+            f'<body name="finger{j}" pos="{p[0]} {p[1]} {p[2]}"><geom name="tip{j}" type="sphere" '
+            f'size="{finger_radius}" friction="{f["mu"]}"/></body>'
+        )
     out.append("</worldbody></mujoco>")
     return "".join(out)
 
@@ -62,8 +71,13 @@ def test_scene_from_mujoco_reproduces_a_known_scene(name):
     ref = REFERENCE[name]
     model, data = load(ref)
     m = len(ref["objects"])
-    scene = am.scene_from_mujoco(model, data, objects=[f"obj{i}" for i in range(m)],
-                                 fingers=[f"finger{j}" for j in range(len(ref["fingers"]))], dim=ref["dim"])
+    scene = am.scene_from_mujoco(
+        model,
+        data,
+        objects=[f"obj{i}" for i in range(m)],
+        fingers=[f"finger{j}" for j in range(len(ref["fingers"]))],
+        dim=ref["dim"],
+    )
     want = afc_jax.parse_scene(ref)
     assert (scene.n, scene.r, scene.m) == (want.n, want.r, want.m)
     np.testing.assert_allclose(scene.positions, want.positions, atol=1e-12)
@@ -124,10 +138,19 @@ def test_internal_force_is_internal_and_inside_the_cones():
     g = am.paper_grasps()["second_kind"]
     ctl_geo = am._control.nominal_geometry(g)
     cfg = g.config
-    scene = am.planar_scene(ctl_geo["positions"], np.full(2, cfg.cylinder_mass), np.full(2, cfg.cylinder_inertia),
-                            np.array([f.object for f in g.fingers], np.int32), ctl_geo["points"], ctl_geo["normals"],
-                            np.full(3, cfg.finger_mu), ctl_geo["contact_objects"], ctl_geo["contact_points"],
-                            ctl_geo["contact_normals"], np.full(1, cfg.object_mu))
+    scene = am.planar_scene(
+        ctl_geo["positions"],
+        np.full(2, cfg.cylinder_mass),
+        np.full(2, cfg.cylinder_inertia),
+        np.array([f.object for f in g.fingers], np.int32),
+        ctl_geo["points"],
+        ctl_geo["normals"],
+        np.full(3, cfg.finger_mu),
+        ctl_geo["contact_objects"],
+        ctl_geo["contact_points"],
+        ctl_geo["contact_normals"],
+        np.full(1, cfg.object_mu),
+    )
     f, loaded = am.internal_force(scene)
     assert loaded.all()
     wrench = np.asarray(afc_jax.build_DB(scene)).T @ f.reshape(-1)
@@ -162,11 +185,13 @@ def short_runs():
     out = {}
     for gname in ("second_kind", "first_kind"):
         for pname, direction in (("left", (-1.0, 0.0)), ("across", (0.0, 1.0))):
-            out[gname, pname] = am.run_experiment(g[gname], duration=1.0, half_period=0.5, stroke=0.005,
-                                                  direction=direction)["summary"]
+            out[gname, pname] = am.run_experiment(
+                g[gname], duration=1.0, half_period=0.5, stroke=0.005, direction=direction
+            )["summary"]
     # the contrast needs the whole 20 mm stroke (here in 2 s, 13x faster than the paper's)
-    out["first_kind", "across_20mm"] = am.run_experiment(g["first_kind"], duration=2.0, half_period=1.0,
-                                                         direction=(0.0, 1.0))["summary"]
+    out["first_kind", "across_20mm"] = am.run_experiment(
+        g["first_kind"], duration=2.0, half_period=1.0, direction=(0.0, 1.0)
+    )["summary"]
     return out
 
 
@@ -210,3 +235,27 @@ def test_rigid_fit_recovers_a_rigid_motion_of_the_fingertips():
     th_fit, tr_fit = ctl.rigid_fit(Moved)
     assert th_fit == pytest.approx(th, abs=1e-12)
     np.testing.assert_allclose(tr_fit, tr, atol=1e-12)
+
+
+def test_a_planar_grasp_on_a_table_is_judged_in_2d_and_checked_directly():
+    """The table's contacts (normals along z) are left out before the planarity test; the Scene that
+    scene_from_mujoco returns goes straight into afc_jax.check."""
+    ref = REFERENCE["discs_pinch"]
+    xml = mjcf_of_scene(ref).replace(
+        "<worldbody>", '<worldbody><geom name="table" type="plane" size="5 5 0.1" pos="0 0 -0.5"/>'
+    )
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    assert any({int(model.geom_bodyid[data.contact[c].geom[k]]) for k in (0, 1)} & {0} for c in range(data.ncon))
+    fingers = [f"finger{j}" for j in range(len(ref["fingers"]))]
+    scene = am.scene_from_mujoco(model, data, ["obj0", "obj1"], fingers, dim=2)
+    assert scene.n == 3 and scene.r == 1
+    rep = afc_jax.check(scene)
+    assert rep["first_kind"]["holds"] is True and rep["second_kind"]["holds"] is True
+
+
+def test_a_fresh_mjdata_says_to_call_mj_forward():
+    model = mujoco.MjModel.from_xml_string(mjcf_of_scene(REFERENCE["discs_pinch"]))
+    with pytest.raises(afc_jax.SceneError, match="mj_forward"):
+        am.scene_from_mujoco(model, mujoco.MjData(model), ["obj0", "obj1"], ["finger0"], dim=2)

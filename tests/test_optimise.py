@@ -22,8 +22,25 @@ def two_discs(tmp_path):
 def test_cli_finds_a_second_kind_grasp_of_two_discs(two_discs, tmp_path, capsys):
     path = two_discs
     out = tmp_path / "out"
-    assert main(["optimise", str(path), "--fingers", "3", "--kind", "second", "--out", str(out),
-                 "--starts", "32", "--steps", "80"]) == 0
+    assert (
+        main(
+            [
+                "optimise",
+                str(path),
+                "--fingers",
+                "3",
+                "--kind",
+                "second",
+                "--out",
+                str(out),
+                "--starts",
+                "32",
+                "--steps",
+                "80",
+            ]
+        )
+        == 0
+    )
     summary = json.loads(capsys.readouterr().out)
     assert summary["successes"] >= 1 and summary["best_second_kind"]
     best = json.loads((out / "best.json").read_text())
@@ -51,8 +68,25 @@ def test_reports_when_no_placement_exists(two_discs, tmp_path, capsys):
     """Two fingers cannot give two touching discs the second kind (eq 20: 2n + 2r > 3m needs n >= 3)."""
     path = two_discs
     out = tmp_path / "none"
-    assert main(["optimise", str(path), "--fingers", "2", "--kind", "second", "--out", str(out),
-                 "--starts", "16", "--steps", "30"]) == 1
+    assert (
+        main(
+            [
+                "optimise",
+                str(path),
+                "--fingers",
+                "2",
+                "--kind",
+                "second",
+                "--out",
+                str(out),
+                "--starts",
+                "16",
+                "--steps",
+                "30",
+            ]
+        )
+        == 1
+    )
     assert "no placement of 2 finger(s)" in capsys.readouterr().err
     assert not (out / "best.json").exists()
     assert json.loads((out / "result.json").read_text())["successes"] == 0

@@ -17,15 +17,26 @@ def random_set():
     # the paper-like degenerate family: collinear chains with fingers on the axes, mu on the boundary values
     rng = np.random.default_rng(7)
     for _ in range(100):
-        scenes.append(gen.random_scene(rng, int(rng.choice([2, 3])), int(rng.integers(1, 5)),
-                                       int(rng.integers(2, 9)), degenerate=True, mu=float(rng.choice([0.0, 0.5, 1.0]))))
+        scenes.append(
+            gen.random_scene(
+                rng,
+                int(rng.choice([2, 3])),
+                int(rng.integers(1, 5)),
+                int(rng.integers(2, 9)),
+                degenerate=True,
+                mu=float(rng.choice([0.0, 0.5, 1.0])),
+            )
+        )
     # chains of discs with end fingers and a few more on the rims: where the first kind holds without the second
     for _ in range(100):
         m = int(rng.integers(2, 5))
         sc = gen.end_fingers(gen.line_of_discs(m, mu=float(rng.uniform(0.4, 1.2))), mu=float(rng.uniform(0.4, 1.2)))
         for _ in range(int(rng.integers(0, 3))):
-            sc["fingers"].append(gen.finger_on_disc(sc, int(rng.integers(m)), float(rng.uniform(0, 360)),
-                                                    mu=float(rng.uniform(0.4, 1.2))))
+            sc["fingers"].append(
+                gen.finger_on_disc(
+                    sc, int(rng.integers(m)), float(rng.uniform(0, 360)), mu=float(rng.uniform(0.4, 1.2))
+                )
+            )
         scenes.append(sc)
     reports = afc_jax.analyse([afc_jax.parse_scene(s) for s in scenes])
     return scenes, reports
@@ -52,8 +63,10 @@ def test_verdicts_agree_where_robust(random_set):
                 agree += 1
             else:
                 disagreements.append((k, key_ours(r), ref))
-    print(f"\nrobust scenes: {robust} of {len(scenes)} ({undecided} left out: HiGHS undecided); agree: {agree}; "
-          f"by (dim, first, second): {counts}")
+    print(
+        f"\nrobust scenes: {robust} of {len(scenes)} ({undecided} left out: HiGHS undecided); agree: {agree}; "
+        f"by (dim, first, second): {counts}"
+    )
     assert disagreements == []
     assert robust >= 0.9 * len(scenes)
     # the set exercises every verdict in both dimensions
@@ -74,8 +87,10 @@ def test_optimal_values_agree(random_set):
     reps = afc_jax.analyse([afc_jax.parse_scene(s) for s in sub], details=True)
     for s, r in zip(sub, reps):
         ref = oracle(s, all_values=True)
-        ours = np.array([z if z is not None else np.inf for zs in r["z_first"] for z in zs]
-                        + [z if z is not None else np.inf for z in r["z_second"]])
+        ours = np.array(
+            [z if z is not None else np.inf for zs in r["z_first"] for z in zs]
+            + [z if z is not None else np.inf for z in r["z_second"]]
+        )
         theirs = np.array([z for zs in ref["z_first"] for z in zs] + list(ref["z_second"]))
         both = np.isfinite(ours) & np.isfinite(theirs)
         np.testing.assert_allclose(ours[both], theirs[both], rtol=1e-6)

@@ -1,4 +1,4 @@
-"""Section 6 of the paper, the 3D examples, and the sample verdicts of shared/cases (tests/data)."""
+"""Section 6 of the paper, the 3D examples, and the sample verdicts of tests/data/public.jsonl."""
 
 import json
 
@@ -64,8 +64,9 @@ def test_examples_agree_with_oracle_values():
         sj = json.loads(path.read_text())
         r = afc_jax.check(sj, details=True)
         ref = oracle(sj, all_values=True)
-        ours = [z if z is not None else np.inf for zs in r["z_first"] for z in zs] + \
-               [z if z is not None else np.inf for z in r["z_second"]]
+        ours = [z if z is not None else np.inf for zs in r["z_first"] for z in zs] + [
+            z if z is not None else np.inf for z in r["z_second"]
+        ]
         theirs = [z for zs in ref["z_first"] for z in zs] + list(ref["z_second"])
         np.testing.assert_allclose(ours, theirs, rtol=1e-7, err_msg=path.name)
 

@@ -21,9 +21,13 @@ from afc_jax.sweep import SpecError, _spec_hash, run_sweep
 from conftest import ROOT
 
 SCENE = gen.paper_case(3)
-SPEC = {"scene": gen.paper_case(2), "axes": [
-    {"name": "a_left", "kind": "finger_angle", "finger": 0, "values": {"start": 150, "stop": 210, "num": 12}},
-    {"name": "a_right", "kind": "finger_angle", "finger": 1, "values": {"start": -30, "stop": 30, "num": 11}}]}
+SPEC = {
+    "scene": gen.paper_case(2),
+    "axes": [
+        {"name": "a_left", "kind": "finger_angle", "finger": 0, "values": {"start": 150, "stop": 210, "num": 12}},
+        {"name": "a_right", "kind": "finger_angle", "finger": 1, "values": {"start": -30, "stop": 30, "num": 11}},
+    ],
+}
 
 
 def with_(base, path, value):
@@ -37,13 +41,17 @@ def with_(base, path, value):
 
 # ------------------------------------------------------------------------------------------ strict input
 
-@pytest.mark.parametrize("path, bad_key, hint", [
-    ((), "object_contact", "object_contacts"),
-    ((), "friction_edge", "friction_edges"),
-    (("objects", 0), "radus", "radius"),
-    (("fingers", 1), "normals", "normal"),
-    (("object_contacts", 0), "objcts", "objects"),
-])
+
+@pytest.mark.parametrize(
+    "path, bad_key, hint",
+    [
+        ((), "object_contact", "object_contacts"),
+        ((), "friction_edge", "friction_edges"),
+        (("objects", 0), "radus", "radius"),
+        (("fingers", 1), "normals", "normal"),
+        (("object_contacts", 0), "objcts", "objects"),
+    ],
+)
 def test_misspelt_keys_are_errors_with_the_closest_name(path, bad_key, hint):
     s = copy.deepcopy(SCENE)
     node = s
@@ -55,15 +63,18 @@ def test_misspelt_keys_are_errors_with_the_closest_name(path, bad_key, hint):
     assert e.value.field.endswith(bad_key) and f"did you mean `{hint}`" in str(e.value)
 
 
-@pytest.mark.parametrize("path, value, field, words", [
-    (("dim",), 2.0, "dim", "integer 2 or 3"),
-    (("dim",), True, "dim", "integer 2 or 3"),
-    (("objects", 0, "position"), [1e308, 1e308], "objects[0].position[0]", "outside what afc-jax solves"),
-    (("objects", 0, "mass"), 1e-308, "objects[0].mass", "too small"),
-    (("objects", 0, "mass"), 1e200, "objects[0].mass", "outside what afc-jax solves"),
-    (("fingers", 0, "point"), [float("inf"), -float("inf")], "fingers[0].point[0]", "finite"),
-    (("friction_edges",), 10**6, "friction_edges", "<= 64"),
-])
+@pytest.mark.parametrize(
+    "path, value, field, words",
+    [
+        (("dim",), 2.0, "dim", "integer 2 or 3"),
+        (("dim",), True, "dim", "integer 2 or 3"),
+        (("objects", 0, "position"), [1e308, 1e308], "objects[0].position[0]", "outside what afc-jax solves"),
+        (("objects", 0, "mass"), 1e-308, "objects[0].mass", "too small"),
+        (("objects", 0, "mass"), 1e200, "objects[0].mass", "outside what afc-jax solves"),
+        (("fingers", 0, "point"), [float("inf"), -float("inf")], "fingers[0].point[0]", "finite"),
+        (("friction_edges",), 10**6, "friction_edges", "<= 64"),
+    ],
+)
 def test_malformed_values_name_the_field(path, value, field, words):
     with pytest.raises(SceneError) as e:
         afc_jax.parse_scene(with_(SCENE, path, value))
@@ -80,9 +91,13 @@ def test_a_huge_scene_is_refused_with_its_memory():
 
 
 def test_bad_scenes_of_a_file_are_reported_and_the_others_answered(tmp_path, capsys):
-    lines = [json.dumps(SCENE), json.dumps(with_(SCENE, ("dim",), 2.0)),
-             json.dumps(SCENE).replace('"object_contacts"', '"object_contact"'),
-             '{"dim": 2, "objects": [{"position": [1e999, -1e999], "mass": 1, "inertia": 1}]}', json.dumps(SCENE)]
+    lines = [
+        json.dumps(SCENE),
+        json.dumps(with_(SCENE, ("dim",), 2.0)),
+        json.dumps(SCENE).replace('"object_contacts"', '"object_contact"'),
+        '{"dim": 2, "objects": [{"position": [1e999, -1e999], "mass": 1, "inertia": 1}]}',
+        json.dumps(SCENE),
+    ]
     path = tmp_path / "mixed.jsonl"
     path.write_text("\n".join(lines) + "\n")
     listed = tmp_path / "list.json"
@@ -101,8 +116,14 @@ def test_bom_and_stdin(tmp_path):
     path.write_bytes(b"\xef\xbb\xbf" + json.dumps(SCENE).encode())
     text = "\n".join(json.dumps(s) for s in (SCENE, gen.paper_case(1)))
     for args, stdin in ((["check", "--json", str(path)], None), (["check", "--json", "-"], text)):
-        p = subprocess.run([sys.executable, "-m", "afc_jax.cli", *args], input=stdin, capture_output=True, text=True,
-                           cwd=ROOT, timeout=300)
+        p = subprocess.run(
+            [sys.executable, "-m", "afc_jax.cli", *args],
+            input=stdin,
+            capture_output=True,
+            text=True,
+            cwd=ROOT,
+            timeout=300,
+        )
         assert p.returncode == 0, p.stderr
         recs = [json.loads(x) for x in p.stdout.splitlines()]
         assert recs[0]["second_kind"]["holds"] is True
@@ -111,17 +132,21 @@ def test_bom_and_stdin(tmp_path):
 
 # ------------------------------------------------------------------------------------------ sweep specs
 
-@pytest.mark.parametrize("change, words", [
-    (lambda s: s.update(sample=100), "sample: unknown field; did you mean `samples`"),
-    (lambda s: s["axes"][0]["values"].update(num=0), "axes[0].values.num: must be an integer >= 1"),
-    (lambda s: s["axes"][0]["values"].update(num=1e12), "axes[0].values.num: must be an integer"),
-    (lambda s: s["axes"][0]["values"].update(num=10**12), "at most"),
-    (lambda s: s.update(samples=True), "samples: must be an integer"),
-    (lambda s: s.update(seed=-1), "seed: must be an integer >= 0"),
-    (lambda s: s.update(axes={}), "axes: must be a non-empty list"),
-    (lambda s: s["axes"][1].update(name="a_left"), "used twice"),
-    (lambda s: s["axes"][0].update(fingr=0), "did you mean `finger`"),
-])
+
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (lambda s: s.update(sample=100), "sample: unknown field; did you mean `samples`"),
+        (lambda s: s["axes"][0]["values"].update(num=0), "axes[0].values.num: must be an integer >= 1"),
+        (lambda s: s["axes"][0]["values"].update(num=1e12), "axes[0].values.num: must be an integer"),
+        (lambda s: s["axes"][0]["values"].update(num=10**12), "at most"),
+        (lambda s: s.update(samples=True), "samples: must be an integer"),
+        (lambda s: s.update(seed=-1), "seed: must be an integer >= 0"),
+        (lambda s: s.update(axes={}), "axes: must be a non-empty list"),
+        (lambda s: s["axes"][1].update(name="a_left"), "used twice"),
+        (lambda s: s["axes"][0].update(fingr=0), "did you mean `finger`"),
+    ],
+)
 def test_bad_specs_are_refused_before_anything_is_written(tmp_path, change, words):
     spec = copy.deepcopy(SPEC)
     change(spec)
@@ -134,8 +159,10 @@ def test_bad_specs_are_refused_before_anything_is_written(tmp_path, change, word
 
 def test_a_sweep_beyond_the_limit_needs_confirmation(tmp_path, capsys):
     spec = copy.deepcopy(SPEC)
-    spec["axes"] = [{"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360,
-                                                                                      "num": 10**6}} for f in (0, 1)]
+    spec["axes"] = [
+        {"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 10**6}}
+        for f in (0, 1)
+    ]
     path = tmp_path / "spec.json"
     path.write_text(json.dumps(spec))
     assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
@@ -147,6 +174,7 @@ def test_a_sweep_beyond_the_limit_needs_confirmation(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------------------ the store
+
 
 def test_one_writer_per_folder(tmp_path, capsys):
     with SweepStore(tmp_path, _spec_hash(SPEC)):
@@ -167,9 +195,29 @@ def test_two_processes_with_different_specs_never_mix(tmp_path):
         specs.append(tmp_path / f"spec{k}.json")
         specs[-1].write_text(json.dumps(s))
     out = tmp_path / "out"
-    procs = [subprocess.Popen([sys.executable, "-m", "afc_jax.cli", "sweep", str(p), "--out", str(out), "--quiet",
-                               "--samples", "0", "--memory-mb", "0.05"], cwd=ROOT, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for p in specs]
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "afc_jax.cli",
+                "sweep",
+                str(p),
+                "--out",
+                str(out),
+                "--quiet",
+                "--samples",
+                "0",
+                "--memory-mb",
+                "0.05",
+            ],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for p in specs
+    ]
     results = [(p.wait(timeout=600), p.stderr.read()) for p in procs]
     ok = [k for k, (rc, _) in enumerate(results) if rc == 0]
     assert len(ok) >= 1
@@ -178,7 +226,9 @@ def test_two_processes_with_different_specs_never_mix(tmp_path):
             assert rc == 2 and ("another afc-jax sweep" in err or "different spec" in err), err
     winner = (SPEC, other)[ok[-1]]
     data = np.load(out / "sweep.npz")
-    np.testing.assert_allclose(data["axis_a_right"], np.linspace(-30, winner["axes"][1]["values"]["stop"], 11, endpoint=False))
+    np.testing.assert_allclose(
+        data["axis_a_right"], np.linspace(-30, winner["axes"][1]["values"]["stop"], 11, endpoint=False)
+    )
     assert json.loads((out / "sweep.json").read_text())["spec"] == winner
     clean = tmp_path / "clean"
     run_sweep(winner, clean, samples_out=0)
@@ -233,11 +283,18 @@ def test_final_files_are_replaced_atomically(tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------------------------------ clean exits
 
+
 def test_broken_pipe_is_a_quiet_exit(tmp_path):
     path = tmp_path / "many.jsonl"
     path.write_text("\n".join(json.dumps(s) for s in gen.random_scenes(3000, seed=1)) + "\n")
-    p = subprocess.run(f"{sys.executable} -m afc_jax.cli check --json --quiet {path} | head -1", shell=True,
-                       capture_output=True, text=True, cwd=ROOT, timeout=600)
+    p = subprocess.run(
+        f"{sys.executable} -m afc_jax.cli check --json --quiet {path} | head -1",
+        shell=True,
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=600,
+    )
     assert len(p.stdout.splitlines()) == 1 and json.loads(p.stdout)["index"] == 0
     assert "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr, p.stderr
 
@@ -247,9 +304,24 @@ def test_ctrl_c_in_a_sweep_says_how_to_resume(tmp_path):
     spec["axes"][0]["values"]["num"] = 3000
     path = tmp_path / "spec.json"
     path.write_text(json.dumps(spec))
-    p = subprocess.Popen([sys.executable, "-m", "afc_jax.cli", "sweep", str(path), "--out", str(tmp_path / "o"),
-                          "--quiet", "--memory-mb", "0.2"], cwd=ROOT, stderr=subprocess.PIPE, text=True,
-                         env={**os.environ, "AFC_JAX_CACHE_DIR": ""})
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "afc_jax.cli",
+            "sweep",
+            str(path),
+            "--out",
+            str(tmp_path / "o"),
+            "--quiet",
+            "--memory-mb",
+            "0.2",
+        ],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "AFC_JAX_CACHE_DIR": ""},
+    )
     deadline = time.time() + 300
     while time.time() < deadline and not list((tmp_path / "o" / "chunks").glob("chunk_*.npz")):
         time.sleep(0.2)
@@ -260,10 +332,15 @@ def test_ctrl_c_in_a_sweep_says_how_to_resume(tmp_path):
     assert main(["sweep", str(path), "--out", str(tmp_path / "o"), "--quiet", "--samples", "0"]) == 0
 
 
-@pytest.mark.parametrize("args, words", [
-    (["--starts", "0"], "--starts"), (["--steps", "-1"], "--steps"), (["--lr", "0"], "--lr"),
-    (["--seed", "-1"], "--seed"),
-])
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--starts", "0"], "--starts"),
+        (["--steps", "-1"], "--steps"),
+        (["--lr", "0"], "--lr"),
+        (["--seed", "-1"], "--seed"),
+    ],
+)
 def test_optimise_arguments_are_checked_up_front(tmp_path, capsys, args, words):
     path = tmp_path / "s.json"
     path.write_text(json.dumps(gen.line_of_discs(2)))
@@ -287,6 +364,7 @@ def test_help_documents_the_spec_and_the_columns(capsys):
 
 # ------------------------------------------------------------------------------------------ one API
 
+
 def test_check_and_analyse_take_scenes_or_dicts():
     scene = afc_jax.parse_scene(SCENE)
     a, b = afc_jax.check(scene), afc_jax.check(SCENE)
@@ -299,6 +377,7 @@ def test_check_and_analyse_take_scenes_or_dicts():
 
 # ------------------------------------------------------------------------------------------ the hang
 
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_the_jitted_analysis_makes_no_lapack_call(dim):
     """Batched LAPACK calls deadlock XLA:CPU's thread pool (sweeps/hang_repro.py): none may be compiled in."""
@@ -307,3 +386,22 @@ def test_the_jitted_analysis_makes_no_lapack_call(dim):
     for fn in (afc_jax.analyse_batch, lambda b: afc_jax.quality(b), lambda b: afc_jax.quality(b, 1e-3)):
         text = jax.jit(fn).lower(batch).compile().as_text().lower()
         assert 'custom_call_target="lapack' not in text and " custom-call(" not in text
+
+
+# ------------------------------------------------------------------------------------------ pictures
+
+
+def test_a_kind_that_holds_nowhere_is_said_so_and_the_backend_is_left_alone(tmp_path):
+    run_sweep(SPEC, tmp_path, samples_out=0)  # case 2's end fingers: the first kind in places, never the second
+    from afc_jax import plot
+
+    texts = lambda fig: [t.get_text() for t in fig.axes[0].texts]  # noqa: E731
+    assert "the second kind holds nowhere\nin this sweep" in texts(plot.heatmap(tmp_path / "sweep.npz", "second"))
+    assert texts(plot.heatmap(tmp_path / "sweep.npz", "first", tmp_path / "h.png")) == []
+    assert (tmp_path / "h.png").stat().st_size > 1000
+    code = (
+        "import matplotlib; matplotlib.use('svg'); from afc_jax import plot, generate as g; "
+        "plot.draw_scene(g.paper_case(3), 's.png'); print(matplotlib.get_backend())"
+    )
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert p.stdout.strip() == "svg", p.stderr

@@ -12,10 +12,14 @@ from afc_jax import generate as gen
 from afc_jax.cli import main
 from afc_jax.sweep import SpecError, run_sweep
 
-SPEC = {"scene": gen.paper_case(2), "axes": [
-    {"name": "a_left", "kind": "finger_angle", "finger": 0, "values": {"start": 150, "stop": 210, "num": 24}},
-    {"name": "a_right", "kind": "finger_angle", "finger": 1, "values": {"start": -30, "stop": 30, "num": 23}},
-    {"name": "mu", "kind": "mu", "values": [0.5, 1.0]}]}
+SPEC = {
+    "scene": gen.paper_case(2),
+    "axes": [
+        {"name": "a_left", "kind": "finger_angle", "finger": 0, "values": {"start": 150, "stop": 210, "num": 24}},
+        {"name": "a_right", "kind": "finger_angle", "finger": 1, "values": {"start": -30, "stop": 30, "num": 23}},
+        {"name": "mu", "kind": "mu", "values": [0.5, 1.0]},
+    ],
+}
 
 
 def host_scene(a_left, a_right, mu):
@@ -62,10 +66,14 @@ def test_resume_computes_only_missing_chunks(tmp_path):
 def test_3d_sphere_angles_and_finger_object(tmp_path):
     from examples_spheres import spheres_scene
 
-    spec = {"scene": spheres_scene(), "axes": [
-        {"name": "az", "kind": "finger_azimuth", "finger": 1, "values": [0.0, 45.0, 90.0, 180.0]},
-        {"name": "el", "kind": "finger_elevation", "finger": 1, "values": [-60.0, 0.0, 30.0]},
-        {"name": "obj", "kind": "finger_object", "finger": 1, "values": [0, 1]}]}
+    spec = {
+        "scene": spheres_scene(),
+        "axes": [
+            {"name": "az", "kind": "finger_azimuth", "finger": 1, "values": [0.0, 45.0, 90.0, 180.0]},
+            {"name": "el", "kind": "finger_elevation", "finger": 1, "values": [-60.0, 0.0, 30.0]},
+            {"name": "obj", "kind": "finger_object", "finger": 1, "values": [0, 1]},
+        ],
+    }
     run_sweep(spec, tmp_path)
     data = np.load(tmp_path / "sweep.npz")
     for i, az in enumerate(data["axis_az"]):
@@ -73,10 +81,19 @@ def test_3d_sphere_angles_and_finger_object(tmp_path):
             for k, obj in enumerate(data["axis_obj"]):
                 s = spheres_scene()
                 o = s["objects"][int(obj)]
-                u = np.array([math.cos(math.radians(el)) * math.cos(math.radians(az)),
-                              math.cos(math.radians(el)) * math.sin(math.radians(az)), math.sin(math.radians(el))])
-                s["fingers"][1] = {"object": int(obj), "point": (np.array(o["position"]) + o["radius"] * u).tolist(),
-                                   "normal": (-u).tolist(), "mu": s["fingers"][1]["mu"]}
+                u = np.array(
+                    [
+                        math.cos(math.radians(el)) * math.cos(math.radians(az)),
+                        math.cos(math.radians(el)) * math.sin(math.radians(az)),
+                        math.sin(math.radians(el)),
+                    ]
+                )
+                s["fingers"][1] = {
+                    "object": int(obj),
+                    "point": (np.array(o["position"]) + o["radius"] * u).tolist(),
+                    "normal": (-u).tolist(),
+                    "mu": s["fingers"][1]["mu"],
+                }
                 r = afc_jax.check(s)
                 assert bool(data["first_kind_all"][i, j, k]) == r["first_kind"]["holds"]
                 assert bool(data["second_kind"][i, j, k]) == r["second_kind"]["holds"]
@@ -102,8 +119,11 @@ def test_random_samples_and_cli(tmp_path, capsys):
     assert len(recs) == min(1000, 24 * 23)
     reps = afc_jax.analyse([afc_jax.parse_scene(r["scene"]) for r in recs])
     for r, rep in zip(recs, reps):
-        assert (r["first_kind"], r["per_object"], r["second_kind"]) == \
-            (rep["first_kind"]["holds"], rep["first_kind"]["per_object"], rep["second_kind"]["holds"])
+        assert (r["first_kind"], r["per_object"], r["second_kind"]) == (
+            rep["first_kind"]["holds"],
+            rep["first_kind"]["per_object"],
+            rep["second_kind"]["holds"],
+        )
     from highs_oracle import oracle
 
     for r in recs[:: max(1, len(recs) // 20)]:
@@ -114,15 +134,18 @@ def test_random_samples_and_cli(tmp_path, capsys):
     assert bool(data["second_kind"][i, j]) == recs[5]["second_kind"]
 
 
-@pytest.mark.parametrize("change,words", [
-    (lambda s: s["axes"][0].update(kind="spin"), "axes[0].kind"),
-    (lambda s: s["axes"][0].update(finger=9), "axes[0].finger"),
-    (lambda s: s["axes"][0].update(values=[]), "axes[0].values"),
-    (lambda s: s["axes"][2].update(values=[-1.0]), "axes[2].values"),
-    (lambda s: s["axes"][0].update(kind="finger_azimuth"), "does not apply"),
-    (lambda s: s["scene"]["objects"][0].pop("radius"), "radius"),
-    (lambda s: s["scene"]["fingers"][0].update(mu=-1), "scene.fingers[0].mu"),
-])
+@pytest.mark.parametrize(
+    "change,words",
+    [
+        (lambda s: s["axes"][0].update(kind="spin"), "axes[0].kind"),
+        (lambda s: s["axes"][0].update(finger=9), "axes[0].finger"),
+        (lambda s: s["axes"][0].update(values=[]), "axes[0].values"),
+        (lambda s: s["axes"][2].update(values=[-1.0]), "axes[2].values"),
+        (lambda s: s["axes"][0].update(kind="finger_azimuth"), "does not apply"),
+        (lambda s: s["scene"]["objects"][0].pop("radius"), "radius"),
+        (lambda s: s["scene"]["fingers"][0].update(mu=-1), "scene.fingers[0].mu"),
+    ],
+)
 def test_spec_errors(tmp_path, change, words):
     spec = copy.deepcopy(SPEC)
     change(spec)
@@ -132,14 +155,25 @@ def test_spec_errors(tmp_path, change, words):
 
 def test_object_position_moves_fingers_and_contacts(tmp_path):
     """Moving disc 1 of three up or down: its finger and both contacts follow; verdicts equal host-built scenes."""
+
     def host(dy, a1):
         s = gen.chain_of_discs([(0.0, 0.0), (2.0, dy), (4.0, 0.0)])
         s["fingers"] = [gen.finger_on_disc(s, 0, 180.0), gen.finger_on_disc(s, 1, a1), gen.finger_on_disc(s, 2, 0.0)]
         return s
 
-    spec = {"scene": host(0.0, 90.0), "axes": [
-        {"name": "dy", "kind": "object_position", "object": 1, "direction": [0, 2], "values": [-0.6, -0.2, 0.0, 0.3, 0.7]},
-        {"name": "a1", "kind": "finger_angle", "finger": 1, "values": {"start": 0, "stop": 360, "num": 24}}]}
+    spec = {
+        "scene": host(0.0, 90.0),
+        "axes": [
+            {
+                "name": "dy",
+                "kind": "object_position",
+                "object": 1,
+                "direction": [0, 2],
+                "values": [-0.6, -0.2, 0.0, 0.3, 0.7],
+            },
+            {"name": "a1", "kind": "finger_angle", "finger": 1, "values": {"start": 0, "stop": 360, "num": 24}},
+        ],
+    }
     run_sweep(spec, tmp_path, samples_out=20)
     data = np.load(tmp_path / "sweep.npz")
     grid = [(i, j) for i in range(5) for j in range(24)]
@@ -160,12 +194,15 @@ def test_object_position_moves_fingers_and_contacts(tmp_path):
         assert afc_jax.check(rec["scene"])["second_kind"]["holds"] == rec["second_kind"]
 
 
-@pytest.mark.parametrize("axis, words", [
-    ({"kind": "object_position", "object": 5, "direction": [1, 0], "values": [0.0]}, "axes[0].object"),
-    ({"kind": "object_position", "object": 0, "direction": [0, 0], "values": [0.0]}, "axes[0].direction"),
-    ({"kind": "object_position", "object": 0, "direction": [1, 0, 0], "values": [0.0]}, "axes[0].direction"),
-    ({"kind": "object_position", "object": 0, "direction": [1, 0], "values": [float("nan")]}, "axes[0].values"),
-])
+@pytest.mark.parametrize(
+    "axis, words",
+    [
+        ({"kind": "object_position", "object": 5, "direction": [1, 0], "values": [0.0]}, "axes[0].object"),
+        ({"kind": "object_position", "object": 0, "direction": [0, 0], "values": [0.0]}, "axes[0].direction"),
+        ({"kind": "object_position", "object": 0, "direction": [1, 0, 0], "values": [0.0]}, "axes[0].direction"),
+        ({"kind": "object_position", "object": 0, "direction": [1, 0], "values": [float("nan")]}, "axes[0].values"),
+    ],
+)
 def test_object_position_spec_errors(axis, words):
     from afc_jax.sweep import load_spec
 

@@ -32,10 +32,17 @@ def _fake(fail_careful):
         first_ok[0, 1] = False
         decided = np.asarray(res.first_decided).copy()
         decided[0] = False
-        return type(res)(**{**{k: getattr(res, k) for k in res.__dataclass_fields__}, "status_first": st,
-                            "first_per_object_decided": first_ok, "first_decided": decided,
-                            "first_per_object": np.asarray(res.first_per_object) & False,
-                            "first_kind": np.asarray(res.first_kind) & False})
+        return type(res)(
+            **{
+                **{k: getattr(res, k) for k in res.__dataclass_fields__},
+                "status_first": st,
+                "first_per_object_decided": first_ok,
+                "first_decided": decided,
+                "first_per_object": np.asarray(res.first_per_object) & False,
+                "first_kind": np.asarray(res.first_kind) & False,
+            }
+        )
+
     return fake
 
 

@@ -43,8 +43,16 @@ def oracle_style():
     scenes = gen.random_scenes(400, seed=11)
     rng = np.random.default_rng(3)
     for _ in range(40):  # collinear chains with fingers on the axes: the degenerate family
-        scenes.append(gen.random_scene(rng, int(rng.choice([2, 3])), int(rng.integers(1, 5)), int(rng.integers(2, 9)),
-                                       degenerate=True, mu=float(rng.choice([0.0, 0.5, 1.0]))))
+        scenes.append(
+            gen.random_scene(
+                rng,
+                int(rng.choice([2, 3])),
+                int(rng.integers(1, 5)),
+                int(rng.integers(2, 9)),
+                degenerate=True,
+                mu=float(rng.choice([0.0, 0.5, 1.0])),
+            )
+        )
     return scenes, afc_jax.analyse(scenes, details=True)
 
 

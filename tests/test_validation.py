@@ -10,9 +10,13 @@ from afc_jax import SceneError, generate as gen
 from afc_jax.cli import main
 
 GOOD2 = gen.paper_case(3)
-GOOD3 = {"dim": 3, "friction_edges": 8,
-         "objects": [{"position": [0, 0, 0], "mass": 1.0, "inertia": [[0.4, 0, 0], [0, 0.4, 0], [0, 0, 0.4]]}],
-         "fingers": [{"object": 0, "point": [1, 0, 0], "normal": [-1, 0, 0], "mu": 0.5}], "object_contacts": []}
+GOOD3 = {
+    "dim": 3,
+    "friction_edges": 8,
+    "objects": [{"position": [0, 0, 0], "mass": 1.0, "inertia": [[0.4, 0, 0], [0, 0.4, 0], [0, 0, 0.4]]}],
+    "fingers": [{"object": 0, "point": [1, 0, 0], "normal": [-1, 0, 0], "mu": 0.5}],
+    "object_contacts": [],
+}
 
 
 def broken(base, path, value):
@@ -72,8 +76,15 @@ def test_good_scenes_parse():
 
 
 def test_batch_reports_bad_scenes_and_answers_the_rest(tmp_path, capsys):
-    lines = [json.dumps(GOOD2), json.dumps(broken(GOOD2, ["fingers", 0, "mu"], -1)), "{oops",
-             json.dumps(GOOD3), "", json.dumps([1, 2]), json.dumps(broken(GOOD2, ["fingers", 0, "object"], 9))]
+    lines = [
+        json.dumps(GOOD2),
+        json.dumps(broken(GOOD2, ["fingers", 0, "mu"], -1)),
+        "{oops",
+        json.dumps(GOOD3),
+        "",
+        json.dumps([1, 2]),
+        json.dumps(broken(GOOD2, ["fingers", 0, "object"], 9)),
+    ]
     f = tmp_path / "batch.jsonl"
     f.write_text("\n".join(lines) + "\n")
     rc = main(["check", "--json", str(f)])
@@ -114,8 +125,13 @@ def test_scene_without_any_contact_has_no_afc():
     import afc_jax
 
     for dim, iner in ((2, 0.5), (3, [1, 1, 1])):
-        s = {"dim": dim, "objects": [{"position": [0.0] * dim, "mass": 1.0, "inertia": iner},
-                                     {"position": [2.0] + [0.0] * (dim - 1), "mass": 1.0, "inertia": iner}]}
+        s = {
+            "dim": dim,
+            "objects": [
+                {"position": [0.0] * dim, "mass": 1.0, "inertia": iner},
+                {"position": [2.0] + [0.0] * (dim - 1), "mass": 1.0, "inertia": iner},
+            ],
+        }
         r = afc_jax.check(s)
         assert r["first_kind"]["holds"] is False and r["second_kind"]["holds"] is False
         assert r["first_kind"]["quality"] == 0.0

@@ -24,13 +24,39 @@ from ._model import CYLINDER_RADIUS, Grasp
 MNM_PER_DEG = 1e-3 * 180.0 / math.pi  # 1 mNm/deg = 0.0573 Nm/rad
 
 
-def planar_scene(positions, masses, inertias, finger_objects, finger_points, finger_normals, finger_mu,
-                 contact_objects, contact_points, contact_normals, contact_mu) -> SceneBatch:
+def planar_scene(
+    positions,
+    masses,
+    inertias,
+    finger_objects,
+    finger_points,
+    finger_normals,
+    finger_mu,
+    contact_objects,
+    contact_points,
+    contact_normals,
+    contact_mu,
+) -> SceneBatch:
     """An unbatched 2D :class:`SceneBatch` from arrays (no padding), for the builders."""
     M, F, C = positions.shape[0], finger_points.shape[0], contact_points.shape[0]
-    return SceneBatch(positions, masses, inertias.reshape(M, 1, 1), jnp.ones(M, bool), finger_objects,
-                      finger_points, finger_normals, finger_mu, jnp.ones(F, bool), contact_objects,
-                      contact_points, contact_normals, contact_mu, jnp.ones(C, bool), dim=2, friction_edges=2)
+    return SceneBatch(
+        positions,
+        masses,
+        inertias.reshape(M, 1, 1),
+        jnp.ones(M, bool),
+        finger_objects,
+        finger_points,
+        finger_normals,
+        finger_mu,
+        jnp.ones(F, bool),
+        contact_objects,
+        contact_points,
+        contact_normals,
+        contact_mu,
+        jnp.ones(C, bool),
+        dim=2,
+        friction_edges=2,
+    )
 
 
 @jax.jit
@@ -98,9 +124,20 @@ class Eq21Controller:
       angles with stiffness k.
     """
 
-    def __init__(self, model, data, grasp: Grasp, *, gain_mnm_per_deg: float = 20.0, squeeze: float = 0.5,
-                 tip_stiffness: float = 0.005, tip_damping: float = 0.0, shape_stiffness: float = 1.0,
-                 bias_mu_scale: float = 0.9, feedback: str = "kinematic"):
+    def __init__(
+        self,
+        model,
+        data,
+        grasp: Grasp,
+        *,
+        gain_mnm_per_deg: float = 20.0,
+        squeeze: float = 0.5,
+        tip_stiffness: float = 0.005,
+        tip_damping: float = 0.0,
+        shape_stiffness: float = 1.0,
+        bias_mu_scale: float = 0.9,
+        feedback: str = "kinematic",
+    ):
         import mujoco
 
         if feedback not in ("kinematic", "state"):
@@ -189,18 +226,33 @@ class Eq21Controller:
         v = pos[1:] - pos[:-1]
         v /= np.linalg.norm(v, axis=1, keepdims=True)
         cpts = pos[:-1] + CYLINDER_RADIUS * v
-        return {"positions": pos, "points": pts, "normals": -u, "contact_points": cpts, "contact_normals": -v,
-                "contact_objects": np.stack([np.arange(m - 1), np.arange(1, m)], axis=1).astype(np.int32),
-                "theta": theta, "tips": tips}
+        return {
+            "positions": pos,
+            "points": pts,
+            "normals": -u,
+            "contact_points": cpts,
+            "contact_normals": -v,
+            "contact_objects": np.stack([np.arange(m - 1), np.arange(1, m)], axis=1).astype(np.int32),
+            "theta": theta,
+            "tips": tips,
+        }
 
     def scene(self, geo, mu_scale: float = 1.0) -> SceneBatch:
         cfg = self.grasp.config
         n, r = len(self.finger_objects), len(geo["contact_points"])
-        return planar_scene(jnp.asarray(geo["positions"]), jnp.asarray(self.masses), jnp.asarray(self.inertias),
-                            jnp.asarray(self.finger_objects), jnp.asarray(geo["points"]), jnp.asarray(geo["normals"]),
-                            jnp.full(n, cfg.finger_mu * mu_scale), jnp.asarray(geo["contact_objects"]),
-                            jnp.asarray(geo["contact_points"]), jnp.asarray(geo["contact_normals"]),
-                            jnp.full(r, cfg.object_mu * mu_scale))
+        return planar_scene(
+            jnp.asarray(geo["positions"]),
+            jnp.asarray(self.masses),
+            jnp.asarray(self.inertias),
+            jnp.asarray(self.finger_objects),
+            jnp.asarray(geo["points"]),
+            jnp.asarray(geo["normals"]),
+            jnp.full(n, cfg.finger_mu * mu_scale),
+            jnp.asarray(geo["contact_objects"]),
+            jnp.asarray(geo["contact_points"]),
+            jnp.asarray(geo["contact_normals"]),
+            jnp.full(r, cfg.object_mu * mu_scale),
+        )
 
     def contact_jacobians(self, data, points) -> list[np.ndarray]:
         """D_Cj (2 x 3): contact point velocity of finger j per joint velocity."""
@@ -268,10 +320,15 @@ def nominal_geometry(grasp: Grasp) -> dict:
     obj = np.array([f.object for f in touching])
     v = pos[1:] - pos[:-1]
     v /= np.linalg.norm(v, axis=1, keepdims=True)
-    return {"positions": pos, "points": pos[obj] + CYLINDER_RADIUS * u, "normals": -u,
-            "contact_points": (pos[:-1] + pos[1:]) / 2, "contact_normals": -v,
-            "contact_objects": np.stack([np.arange(m - 1), np.arange(1, m)], axis=1).astype(np.int32),
-            "theta": np.zeros(m)}
+    return {
+        "positions": pos,
+        "points": pos[obj] + CYLINDER_RADIUS * u,
+        "normals": -u,
+        "contact_points": (pos[:-1] + pos[1:]) / 2,
+        "contact_normals": -v,
+        "contact_objects": np.stack([np.arange(m - 1), np.arange(1, m)], axis=1).astype(np.int32),
+        "theta": np.zeros(m),
+    }
 
 
 def _rotation(theta: float) -> np.ndarray:

@@ -19,7 +19,9 @@ def draw_frame(ax, result: dict, k: int, *, title: str | None = None) -> None:
     cfg = grasp.config
     for i, (p, th) in enumerate(zip(fr["positions"], fr["theta"])):
         ax.add_patch(Circle(p, CYLINDER_RADIUS, fc=("#9ecae1", "#fdae6b")[i % 2], ec="k", lw=0.8))
-        ax.plot([p[0], p[0] + CYLINDER_RADIUS * math.cos(th)], [p[1], p[1] + CYLINDER_RADIUS * math.sin(th)], "k-", lw=1)
+        ax.plot(
+            [p[0], p[0] + CYLINDER_RADIUS * math.cos(th)], [p[1], p[1] + CYLINDER_RADIUS * math.sin(th)], "k-", lw=1
+        )
     q = np.asarray(fr["q"]).reshape(-1, 3)
     for j, (b, qj) in enumerate(zip(lay["bases"], q)):
         pts, a, pnt = [np.asarray(b)], 0.0, np.asarray(b, float)
@@ -45,13 +47,11 @@ def draw_frame(ax, result: dict, k: int, *, title: str | None = None) -> None:
 
 def frame_strip(result: dict, path, times=(0.0, 6.5, 13.0, 19.5, 26.0), label: str = "") -> None:
     """A strip of frames at the given times (s), saved to ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
     t = result["trajectory"][:, 0]
-    fig, axes = plt.subplots(1, len(times), figsize=(2.3 * len(times), 2.4))
+    fig = Figure(figsize=(2.3 * len(times), 2.4))
+    axes = fig.subplots(1, len(times))
     for ax, tt in zip(axes, times):
         k = int(np.argmin(np.abs(t - tt)))
         draw_frame(ax, result, k)
@@ -59,18 +59,15 @@ def frame_strip(result: dict, path, times=(0.0, 6.5, 13.0, 19.5, 26.0), label: s
         fig.suptitle(label, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def fig7(results: dict, path, title: str = "") -> None:
     """The paper's Fig. 7 for each run: mass centre against the desired one (x and y, mm) and both
     cylinders' rotation angles (deg). ``results``: {label: run_experiment result}."""
-    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(results), 2, figsize=(10, 2.8 * len(results)), squeeze=False)
+    fig = Figure(figsize=(10, 2.8 * len(results)))
+    axes = fig.subplots(len(results), 2, squeeze=False)
     for row, (label, res) in zip(axes, results.items()):
         tr = res["trajectory"]
         t = tr[:, 0]
@@ -80,13 +77,17 @@ def fig7(results: dict, path, title: str = "") -> None:
         row[0].plot(t, (tr[:, 4] - y0) * 1e3, "--", color="#fd8d3c", label="desired y")
         row[0].plot(t, (tr[:, 2] - y0) * 1e3, "-", color="#e6550d", label="p_G y")
         row[0].set_ylabel("mass centre [mm]")
-        row[0].set_title(f"{label}: mass centre, max error {res['summary']['max_tracking_error_mm']:.3g} mm", fontsize=8)
+        row[0].set_title(
+            f"{label}: mass centre, max error {res['summary']['max_tracking_error_mm']:.3g} mm", fontsize=8
+        )
         row[0].legend(fontsize=7, ncol=2)
         row[1].plot(t, tr[:, 5], "-", color="#3182bd", label="theta_1 (left)")
         row[1].plot(t, tr[:, 6], "--", color="#e6550d", label="theta_2 (right)")
         row[1].set_ylabel("rotation [deg]")
-        row[1].set_title(f"{label}: angles, max |theta_1 - theta_2| "
-                         f"{res['summary']['max_relative_rotation_deg']:.3g} deg", fontsize=8)
+        row[1].set_title(
+            f"{label}: angles, max |theta_1 - theta_2| {res['summary']['max_relative_rotation_deg']:.3g} deg",
+            fontsize=8,
+        )
         row[1].legend(fontsize=7)
         lim = max(5.0, float(np.abs(tr[:, 5:7]).max()) * 1.1)
         row[1].set_ylim(-lim, lim) if lim < 200 else row[1].set_yscale("symlog")
@@ -97,4 +98,3 @@ def fig7(results: dict, path, title: str = "") -> None:
         fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)

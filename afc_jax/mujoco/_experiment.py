@@ -32,10 +32,26 @@ def paper_grasps(config: ExperimentConfig | None = None) -> dict[str, Grasp]:
     cfg = config or ExperimentConfig()
     x = CYLINDER_RADIUS - cfg.preload_depth / 2  # touching, with the same small preload as the fingertips
     c = ((-x, 0.0), (x, 0.0))
-    second = Grasp("second_kind", c, (FingerPlacement(0, 180.0, elbow_deg=-60), FingerPlacement(1, 60.0, elbow_deg=60),
-                                      FingerPlacement(1, -60.0, elbow_deg=-60)), cfg)
-    first = Grasp("first_kind", c, (FingerPlacement(0, 180.0, elbow_deg=-60), FingerPlacement(1, 0.0, elbow_deg=60),
-                                     FingerPlacement(1, -90.0, elbow_deg=-60, touching=False)), cfg)
+    second = Grasp(
+        "second_kind",
+        c,
+        (
+            FingerPlacement(0, 180.0, elbow_deg=-60),
+            FingerPlacement(1, 60.0, elbow_deg=60),
+            FingerPlacement(1, -60.0, elbow_deg=-60),
+        ),
+        cfg,
+    )
+    first = Grasp(
+        "first_kind",
+        c,
+        (
+            FingerPlacement(0, 180.0, elbow_deg=-60),
+            FingerPlacement(1, 0.0, elbow_deg=60),
+            FingerPlacement(1, -90.0, elbow_deg=-60, touching=False),
+        ),
+        cfg,
+    )
     return {"second_kind": second, "first_kind": first}
 
 
@@ -67,13 +83,27 @@ def contacts_in_state(model, data, grasp: Grasp) -> dict:
 
 def grasp_scene(model, data, grasp: Grasp, dim: int = 2):
     """The AFC scene of the current MuJoCo state (through :func:`scene_from_mujoco`)."""
-    return scene_from_mujoco(model, data, objects=[f"object{i}" for i in range(len(grasp.centres))],
-                             fingers=[f"finger{j}_tip" for j in range(len(grasp.fingers))], dim=dim)
+    return scene_from_mujoco(
+        model,
+        data,
+        objects=[f"object{i}" for i in range(len(grasp.centres))],
+        fingers=[f"finger{j}_tip" for j in range(len(grasp.fingers))],
+        dim=dim,
+    )
 
 
-def run_experiment(grasp: Grasp, *, duration: float = 2 * HALF_PERIOD, settle: float = 0.3, record_hz: float = 100.0,
-                   control_every: int = 1, stroke: float = STROKE, half_period: float = HALF_PERIOD,
-                   direction: tuple = (-1.0, 0.0), controller_kw: dict | None = None) -> dict:
+def run_experiment(
+    grasp: Grasp,
+    *,
+    duration: float = 2 * HALF_PERIOD,
+    settle: float = 0.3,
+    record_hz: float = 100.0,
+    control_every: int = 1,
+    stroke: float = STROKE,
+    half_period: float = HALF_PERIOD,
+    direction: tuple = (-1.0, 0.0),
+    controller_kw: dict | None = None,
+) -> dict:
     """Simulate the experiment; return the recorded trajectory and a summary.
 
     The hand first squeezes for ``settle`` s holding the initial mass centre (the contacts settle into
@@ -118,8 +148,14 @@ def run_experiment(grasp: Grasp, *, duration: float = 2 * HALF_PERIOD, settle: f
             th = np.degrees(geo["theta"] - theta_start)
             d = geo["positions"][1:] - geo["positions"][:-1]
             rows.append([t, pG[0], pG[1], pGd[0], pGd[1], *th, math.degrees(math.atan2(d[0, 1], d[0, 0]))])
-            frames.append({"t": t, "positions": geo["positions"].tolist(), "theta": geo["theta"].tolist(),
-                           "q": data.qpos[np.ravel(ctl.all_qadr)].tolist()})
+            frames.append(
+                {
+                    "t": t,
+                    "positions": geo["positions"].tolist(),
+                    "theta": geo["theta"].tolist(),
+                    "q": data.qpos[np.ravel(ctl.all_qadr)].tolist(),
+                }
+            )
             cs = contacts_in_state(model, data, grasp)
             lost_fingers += ~cs["fingers"] & touching
             objects_apart += not cs["objects"]
@@ -135,12 +171,16 @@ def run_experiment(grasp: Grasp, *, duration: float = 2 * HALF_PERIOD, settle: f
     line = traj[:, 7] - traj[0, 7]
     summary = {
         "grasp": grasp.name,
-        "afc_at_t0": {"first_kind": verdict0["first_kind"]["holds"], "second_kind": verdict0["second_kind"]["holds"],
-                      "quality_first": verdict0["first_kind"]["quality"],
-                      "quality_second": verdict0["second_kind"]["quality"],
-                      "fingers_touching": contacts0["fingers"].tolist(), "cylinders_touching": contacts0["objects"]},
+        "afc_at_t0": {
+            "first_kind": verdict0["first_kind"]["holds"],
+            "second_kind": verdict0["second_kind"]["holds"],
+            "quality_first": verdict0["first_kind"]["quality"],
+            "quality_second": verdict0["second_kind"]["quality"],
+            "fingers_touching": contacts0["fingers"].tolist(),
+            "cylinders_touching": contacts0["objects"],
+        },
         "max_tracking_error_mm": float(err.max() * 1e3),
-        "rms_tracking_error_mm": float(np.sqrt((err ** 2).mean()) * 1e3),
+        "rms_tracking_error_mm": float(np.sqrt((err**2).mean()) * 1e3),
         "final_tracking_error_mm": float(err[-1] * 1e3),
         "max_relative_rotation_deg": float(rel.max()),
         "final_relative_rotation_deg": float(rel[-1]),
@@ -150,19 +190,30 @@ def run_experiment(grasp: Grasp, *, duration: float = 2 * HALF_PERIOD, settle: f
         "samples_with_cylinders_apart": int(objects_apart),
         "samples": int(len(traj)),
         "duration_s": duration,
-        "stroke_m": stroke, "direction": unit.tolist(),
+        "stroke_m": stroke,
+        "direction": unit.tolist(),
         "timestep_s": dt,
         "sim_wall_s": sim_wall,
         "total_wall_s": time.perf_counter() - wall0,
-        "controller": {"gain_mnm_per_deg": ctl.k_joint / MNM_PER_DEG,
-                       "gain_nm_per_rad": ctl.k_joint,
-                       "cartesian_stiffness_n_per_m": (ctl.k_joint / ctl.l2).tolist(),
-                       "l2_m2": ctl.l2.tolist(),
-                       "bias_normal_tangent_n": ctl.bias_local.tolist(),
-                       "internal_force_loaded": ctl.loaded.tolist(),
-                       "squeeze_n": ctl.squeeze, "tip_stiffness_nm_per_rad": ctl.tip_stiffness,
-                       "tip_damping_nms_per_rad": ctl.tip_damping, "shape_stiffness": ctl.shape_stiffness,
-                       "feedback": ctl.feedback},
+        "controller": {
+            "gain_mnm_per_deg": ctl.k_joint / MNM_PER_DEG,
+            "gain_nm_per_rad": ctl.k_joint,
+            "cartesian_stiffness_n_per_m": (ctl.k_joint / ctl.l2).tolist(),
+            "l2_m2": ctl.l2.tolist(),
+            "bias_normal_tangent_n": ctl.bias_local.tolist(),
+            "internal_force_loaded": ctl.loaded.tolist(),
+            "squeeze_n": ctl.squeeze,
+            "tip_stiffness_nm_per_rad": ctl.tip_stiffness,
+            "tip_damping_nms_per_rad": ctl.tip_damping,
+            "shape_stiffness": ctl.shape_stiffness,
+            "feedback": ctl.feedback,
+        },
     }
-    return {"trajectory": traj, "frames": frames, "summary": summary, "scene_t0": scene0,
-            "layout": layout(grasp), "grasp": grasp}
+    return {
+        "trajectory": traj,
+        "frames": frames,
+        "summary": summary,
+        "scene_t0": scene0,
+        "layout": layout(grasp),
+        "grasp": grasp,
+    }

@@ -45,7 +45,7 @@ class ExperimentConfig:
     @property
     def cylinder_inertia(self) -> float:
         """Moment of inertia of a uniform cylinder about its axis, m r^2 / 2."""
-        return self.cylinder_mass * CYLINDER_RADIUS ** 2 / 2
+        return self.cylinder_mass * CYLINDER_RADIUS**2 / 2
 
 
 @dataclass(frozen=True)
@@ -86,10 +86,12 @@ def finger_ik(base, tip, link3_angle, links=LINKS, elbow_up=True) -> np.ndarray:
     wrist = tip - l3 * np.array([math.cos(link3_angle), math.sin(link3_angle)])
     d = wrist - base
     r2 = float(d @ d)
-    c2 = (r2 - l1 ** 2 - l2 ** 2) / (2 * l1 * l2)
+    c2 = (r2 - l1**2 - l2**2) / (2 * l1 * l2)
     if not -1.0 <= c2 <= 1.0:
-        raise ValueError(f"finger_ik: wrist {wrist.tolist()} is {math.sqrt(r2):.4f} m from the base, "
-                         f"out of reach ({abs(l1 - l2):.4f}..{l1 + l2:.4f} m)")
+        raise ValueError(
+            f"finger_ik: wrist {wrist.tolist()} is {math.sqrt(r2):.4f} m from the base, "
+            f"out of reach ({abs(l1 - l2):.4f}..{l1 + l2:.4f} m)"
+        )
     q2 = math.acos(c2) * (1 if elbow_up else -1)
     q1 = math.atan2(d[1], d[0]) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
     q3 = link3_angle - q1 - q2
@@ -131,38 +133,50 @@ def build_mjcf(grasp: Grasp) -> str:
     geo = layout(grasp)
     h = cfg.cylinder_height
     I_zz = cfg.cylinder_inertia
-    I_xx = cfg.cylinder_mass * (3 * CYLINDER_RADIUS ** 2 + h ** 2) / 12
+    I_xx = cfg.cylinder_mass * (3 * CYLINDER_RADIUS**2 + h**2) / 12
     tc = cfg.contact_timeconst
     condim = 6 if cfg.rolling_friction > 0 else 3
     fr = f"0.005 {cfg.rolling_friction}"
-    out = [f'<mujoco model="afc_{grasp.name}">',
-           f'  <option timestep="{cfg.timestep}" integrator="implicitfast" cone="elliptic" impratio="10"'
-           f' ccd_tolerance="1e-10" ccd_iterations="200" noslip_iterations="{cfg.noslip_iterations}" gravity="0 0 -9.81"/>',
-           f'  <default><geom solref="{tc} 1" condim="{condim}"/>'
-           f'<joint damping="{cfg.joint_damping}" armature="{cfg.armature}" frictionloss="{cfg.joint_frictionloss}"/></default>',
-           "  <worldbody>"]
+    out = [
+        f'<mujoco model="afc_{grasp.name}">',
+        f'  <option timestep="{cfg.timestep}" integrator="implicitfast" cone="elliptic" impratio="10"'
+        f' ccd_tolerance="1e-10" ccd_iterations="200" noslip_iterations="{cfg.noslip_iterations}"'
+        ' gravity="0 0 -9.81"/>',
+        f'  <default><geom solref="{tc} 1" condim="{condim}"/>'
+        f'<joint damping="{cfg.joint_damping}" armature="{cfg.armature}"'
+        f' frictionloss="{cfg.joint_frictionloss}"/></default>',
+        "  <worldbody>",
+    ]
     for i, c in enumerate(geo["centres"]):
-        out += [f'    <body name="object{i}" pos="{c[0]:.9g} {c[1]:.9g} 0">',
-                f'      <joint name="object{i}_x" type="slide" axis="1 0 0" damping="0" armature="0" frictionloss="0"/>',
-                f'      <joint name="object{i}_y" type="slide" axis="0 1 0" damping="0" armature="0" frictionloss="0"/>',
-                f'      <joint name="object{i}_rot" type="hinge" axis="0 0 1" damping="0" armature="0" frictionloss="0"/>',
-                f'      <inertial pos="0 0 0" mass="{cfg.cylinder_mass}" diaginertia="{I_xx:.9g} {I_xx:.9g} {I_zz:.9g}"/>',
-                f'      <geom name="object{i}" type="cylinder" size="{CYLINDER_RADIUS} {h / 2}"'
-                f' friction="{cfg.object_mu} {fr}" contype="1" conaffinity="1"/>',
-                "    </body>"]
+        out += [
+            f'    <body name="object{i}" pos="{c[0]:.9g} {c[1]:.9g} 0">',
+            f'      <joint name="object{i}_x" type="slide" axis="1 0 0" damping="0" armature="0" frictionloss="0"/>',
+            f'      <joint name="object{i}_y" type="slide" axis="0 1 0" damping="0" armature="0" frictionloss="0"/>',
+            f'      <joint name="object{i}_rot" type="hinge" axis="0 0 1" damping="0" armature="0" frictionloss="0"/>',
+            f'      <inertial pos="0 0 0" mass="{cfg.cylinder_mass}" diaginertia="{I_xx:.9g} {I_xx:.9g} {I_zz:.9g}"/>',
+            f'      <geom name="object{i}" type="cylinder" size="{CYLINDER_RADIUS} {h / 2}"'
+            f' friction="{cfg.object_mu} {fr}" contype="1" conaffinity="1"/>',
+            "    </body>",
+        ]
     for j, (b, q) in enumerate(zip(geo["bases"], geo["q0"])):
         indent = "    "
         out.append(f'{indent}<body name="finger{j}_base" pos="{b[0]:.9g} {b[1]:.9g} 0">')
         for k, (L, mass) in enumerate(zip(LINKS, cfg.link_masses)):
             ind = indent + "  " * (k + 1)
             pos = "0 0 0" if k == 0 else f"{LINKS[k - 1]} 0 0"
-            out += [f'{ind}<body name="finger{j}_link{k + 1}" pos="{pos}">',
-                    f'{ind}  <joint name="finger{j}_q{k + 1}" type="hinge" axis="0 0 1" ref="0"/>',
-                    f'{ind}  <inertial pos="{L / 2} 0 0" mass="{mass}" diaginertia="1e-9 {mass * L * L / 12:.6g} {mass * L * L / 12:.6g}"/>',
-                    f'{ind}  <geom type="capsule" fromto="0 0 0 {L} 0 0" size="{cfg.link_radius}" contype="0" conaffinity="0"/>']
+            out += [
+                f'{ind}<body name="finger{j}_link{k + 1}" pos="{pos}">',
+                f'{ind}  <joint name="finger{j}_q{k + 1}" type="hinge" axis="0 0 1" ref="0"/>',
+                f'{ind}  <inertial pos="{L / 2} 0 0" mass="{mass}"'
+                f' diaginertia="1e-9 {mass * L * L / 12:.6g} {mass * L * L / 12:.6g}"/>',
+                f'{ind}  <geom type="capsule" fromto="0 0 0 {L} 0 0" size="{cfg.link_radius}"'
+                ' contype="0" conaffinity="0"/>',
+            ]
         ind = indent + "  " * 4
-        out.append(f'{ind}<geom name="finger{j}_tip" type="sphere" pos="{LINKS[2]} 0 0" size="{cfg.tip_radius}"'
-                   f' friction="{cfg.finger_mu} {fr}" contype="1" conaffinity="1"/>')
+        out.append(
+            f'{ind}<geom name="finger{j}_tip" type="sphere" pos="{LINKS[2]} 0 0" size="{cfg.tip_radius}"'
+            f' friction="{cfg.finger_mu} {fr}" contype="1" conaffinity="1"/>'
+        )
         for k in range(3, 0, -1):
             out.append(indent + "  " * k + "</body>")
         out.append(f"{indent}</body>")

@@ -1,0 +1,112 @@
+"""Solving a sweep's chunks: placements made on the device and analysed in one jitted call per chunk (or
+sharded over the local devices), the careful re-run of unfinished placements, and samples as full scenes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from . import distributed
+from ._config import float64
+from ._placement import place_all as _place_all
+from ._placement import solve_placements as _solve_chunk_impl
+from ._scene import pack
+from ._spec import Placements, load_spec
+from ._store import atomic_write_text
+
+RESULTS = ("first_kind", "first_kind_all", "second_kind", "quality_first", "quality_second", "undecided")
+
+
+_solve_chunk = jax.jit(_solve_chunk_impl, static_argnames=("axes", "careful"))
+
+
+def _solve(base, radii, vals, axes, careful=False):
+    """One chunk on one device, or sharded over the local devices when there are several
+    (``afc_jax.distributed.solve_sharded``; ``AFC_JAX_MULTI_DEVICE=0`` turns that off)."""
+    if distributed.use_multi_device():
+        return distributed.solve_sharded(base, radii, vals, axes, careful)
+    return _solve_chunk(base, radii, vals, axes, careful=careful)
+
+
+_place_batch = jax.jit(_place_all, static_argnames="axes")
+
+
+def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:
+    """Full scenes (the note's format) of the given placements, built with the same device code."""
+    placed = jax.device_get(_place_batch(base, radii, vals, static_axes))
+    out = []
+    for b in range(len(vals)):
+        s = scene.to_json()
+        for i, o in enumerate(s["objects"]):
+            o["position"] = placed.positions[b, i].tolist()
+        for j, f in enumerate(s["fingers"]):
+            f.update(
+                object=int(placed.finger_objects[b, j]),
+                point=placed.finger_points[b, j].tolist(),
+                normal=placed.finger_normals[b, j].tolist(),
+                mu=float(placed.finger_mu[b, j]),
+            )
+        for t, c in enumerate(s["object_contacts"]):
+            c.update(
+                point=placed.contact_points[b, t].tolist(),
+                normal=placed.contact_normals[b, t].tolist(),
+                mu=float(placed.contact_mu[b, t]),
+            )
+        out.append(s)
+    return out
+
+
+def write_samples(
+    out: Path, scene, base, radii, static_axes, pl: Placements, shape, arrays, count: int, seed: int = 0
+) -> int:
+    """``out/samples.jsonl``: a seeded random sample of the sweep's placements as full scenes, each with
+    its grid index and verdicts, for re-checking a sweep with another tool. Returns the number written."""
+    pick = np.sort(np.random.default_rng(seed).choice(len(pl), min(count, len(pl)), replace=False))
+    scenes = _placed_scenes(scene, base, radii, static_axes, pl.take(pick))
+    lines = []
+    for flat, s in zip(pick, scenes):
+        idx = np.unravel_index(flat, shape)
+        rec = {
+            "grid_index": [int(i) for i in idx],
+            "scene": s,
+            "first_kind": bool(arrays["first_kind_all"][idx]),
+            "per_object": [bool(v) for v in arrays["first_kind"][idx]],
+            "second_kind": bool(arrays["second_kind"][idx]),
+            "quality_first": float(arrays["quality_first"][idx]),
+            "quality_second": float(arrays["quality_second"][idx]),
+        }
+        lines.append(json.dumps(rec) + "\n")
+    atomic_write_text(out / "samples.jsonl", "".join(lines))
+    return len(pick)
+
+
+def _compute_chunk(base, radii, static_axes, pl: Placements, start: int, size: int) -> dict:
+    """Results of placements ``start .. start + size - 1`` (the last chunk is padded to ``size`` with its
+    first placement: one shape, one compilation). A chunk with an unfinished program is solved again with
+    the careful settings, which replace the unfinished placements' results."""
+    n = min(size, len(pl) - start)
+    vals = np.zeros((size, len(pl.axes)))
+    vals[:n] = pl.take(np.arange(start, start + n))
+    vals[n:] = vals[0]
+    res = jax.device_get(_solve(base, radii, vals, static_axes))
+    if res["undecided"][:n].any():
+        again = jax.device_get(_solve(base, radii, vals, static_axes, careful=True))
+        use = res["undecided"] & ~again["undecided"]
+        res = {key: np.where(use.reshape(use.shape + (1,) * (v.ndim - 1)), again[key], v) for key, v in res.items()}
+    return {key: np.asarray(v)[:n] for key, v in res.items()}
+
+
+@float64
+def recompute_chunk(spec: dict, k: int, size: int) -> dict:
+    """Chunk ``k`` of a sweep with chunks of ``size`` placements, computed afresh (to check files on disk)."""
+    scene, radii, axes, samples, seed = load_spec(spec)
+    base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
+    return _compute_chunk(
+        base, radii, tuple((kind, i, d) for _, kind, i, _, d in axes), Placements(axes, samples, seed), k * size, size
+    )
+
+
+# A sweep beyond these is refused unless the caller says yes (``confirm=True``; the CLI's ``--yes``).

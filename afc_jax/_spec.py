@@ -1,0 +1,226 @@
+"""Sweep specs: validation (every error names the field), the placements of a grid or a random sample,
+sizes and limits. Host side; see ``afc_jax.sweep`` for the format."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+import numpy as np
+
+from ._placement import KINDS
+from ._scene import SceneError, parse_scene
+from ._scene import _check_keys as _scene_check_keys
+
+
+class SpecError(ValueError):
+    """A sweep spec is invalid; the message names the field."""
+
+
+SPEC_KEYS = ("scene", "axes", "samples", "seed", "name", "comment")
+AXIS_KEYS = ("name", "kind", "finger", "object", "direction", "values")
+RANGE_KEYS = ("start", "stop", "num", "endpoint")
+MAX_AXIS_VALUES = 10**7  # values of one axis
+
+
+def _check_keys(d: dict, allowed: tuple[str, ...], where: str) -> None:
+    try:
+        _scene_check_keys(d, allowed, where)
+    except SceneError as e:
+        raise SpecError(str(e)) from None
+
+
+def _int(x, where: str, *, low: int) -> int:
+    if type(x) is not int or x < low:
+        raise SpecError(f"{where}: must be an integer >= {low}, got {x!r}")
+    return x
+
+
+def _real(x, where: str) -> float:
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not np.isfinite(x):
+        raise SpecError(f"{where}: must be a finite number, got {x!r}")
+    return float(x)
+
+
+def _axis_values(ax: dict, where: str) -> np.ndarray:
+    vals = ax.get("values")
+    if isinstance(vals, list) and vals:
+        if len(vals) > MAX_AXIS_VALUES:
+            raise SpecError(f"{where}.values: at most {MAX_AXIS_VALUES} values per axis, got {len(vals)}")
+        return np.asarray([_real(v, f"{where}.values[{k}]") for k, v in enumerate(vals)], float)
+    if isinstance(vals, dict):
+        _check_keys(vals, RANGE_KEYS, f"{where}.values")
+        missing = [k for k in ("start", "stop", "num") if k not in vals]
+        if missing:
+            raise SpecError(f"{where}.values.{missing[0]}: missing required field (a range needs start, stop, num)")
+        start, stop = _real(vals["start"], f"{where}.values.start"), _real(vals["stop"], f"{where}.values.stop")
+        num = _int(vals["num"], f"{where}.values.num", low=1)
+        if num > MAX_AXIS_VALUES:
+            raise SpecError(f"{where}.values.num: at most {MAX_AXIS_VALUES} values per axis, got {num}")
+        endpoint = vals.get("endpoint", ax["kind"] not in ("finger_angle", "finger_azimuth"))  # periodic: no endpoint
+        if not isinstance(endpoint, bool):
+            raise SpecError(f"{where}.values.endpoint: must be true or false, got {endpoint!r}")
+        return np.linspace(start, stop, num, endpoint=endpoint)
+    raise SpecError(f"{where}.values: must be a non-empty list of numbers or {{start, stop, num}}, got {vals!r}")
+
+
+def load_spec(spec: dict):
+    """Validate a spec; returns (scene, radii, axes [(name, kind, index, values, direction)], samples, seed).
+    Every error is a :class:`SpecError` naming the field."""
+    if not isinstance(spec, dict):
+        raise SpecError(f"a sweep spec must be a JSON object, got {type(spec).__name__}")
+    _check_keys(spec, SPEC_KEYS, "")
+    try:
+        scene = parse_scene(spec["scene"])
+    except KeyError:
+        raise SpecError("scene: missing required field") from None
+    except SceneError as e:
+        raise SpecError(f"scene.{e}" if e.field else f"scene: {e}") from None
+    if scene.radii is None:
+        raise SpecError("scene.objects[*].radius: a sweep needs every object's radius to place fingers")
+    axes_in = spec.get("axes")
+    if not isinstance(axes_in, list) or not axes_in:
+        raise SpecError(f"axes: must be a non-empty list of axes, got {axes_in!r}")
+    axes, names = [], set()
+    for k, ax in enumerate(axes_in):
+        where = f"axes[{k}]"
+        if not isinstance(ax, dict):
+            raise SpecError(f"{where}: must be a JSON object, got {ax!r}")
+        _check_keys(ax, AXIS_KEYS, where)
+        kind = ax.get("kind")
+        if kind not in KINDS:
+            raise SpecError(f"{where}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
+        if (kind == "finger_angle") != (scene.dim == 2) and kind in (
+            "finger_angle",
+            "finger_azimuth",
+            "finger_elevation",
+        ):
+            raise SpecError(f"{where}.kind: {kind} does not apply to a {scene.dim}D scene")
+        index, direction = -1, ()
+        if kind == "object_position":
+            index = ax.get("object")
+            if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < scene.m:
+                raise SpecError(f"{where}.object: must be an object index 0..{scene.m - 1}, got {index!r}")
+            d = ax.get("direction")
+            try:
+                d = np.asarray(d, float)
+            except (TypeError, ValueError):
+                d = np.zeros(0)
+            if d.shape != (scene.dim,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
+                raise SpecError(
+                    f"{where}.direction: must be a non-zero finite {scene.dim}-vector, got {ax.get('direction')!r}"
+                )
+            direction = tuple(float(x) for x in d / np.linalg.norm(d))
+        elif kind != "mu":
+            index = ax.get("finger")
+            if not isinstance(index, int) or isinstance(index, bool) or not 0 <= index < scene.n:
+                raise SpecError(f"{where}.finger: must be a finger index 0..{scene.n - 1}, got {index!r}")
+        vals = _axis_values(ax, where)
+        if kind == "finger_object" and not np.all((vals == np.round(vals)) & (vals >= 0) & (vals < scene.m)):
+            raise SpecError(f"{where}.values: object indices must be integers 0..{scene.m - 1}")
+        if kind == "mu" and np.any(vals < 0):
+            raise SpecError(f"{where}.values: mu must be >= 0")
+        name = ax.get("name", f"{kind}{index}")
+        if not isinstance(name, str) or not name:
+            raise SpecError(f"{where}.name: must be a non-empty string, got {name!r}")
+        if name in names:
+            raise SpecError(f"{where}.name: axis name {name!r} is used twice; give each axis its own name")
+        names.add(name)
+        axes.append((name, kind, index, vals, direction))
+    samples = spec.get("samples")
+    if samples is not None:
+        samples = _int(samples, "samples", low=1)
+    seed = _int(spec.get("seed", 0), "seed", low=0)
+    return scene, scene.radii, axes, samples, seed
+
+
+def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
+    """All axis-value vectors (P, n_axes) and the result shape (grid shape, or (samples,))."""
+    if samples is None:
+        shape = tuple(len(a[3]) for a in axes)
+        grids = np.meshgrid(*[a[3] for a in axes], indexing="ij")
+        return np.stack([g.ravel() for g in grids], axis=1), shape
+    rng = np.random.default_rng(seed)
+    cols = []
+    for _, kind, _, vals, _ in axes:
+        cols.append(
+            rng.choice(vals, samples) if kind == "finger_object" else rng.uniform(vals.min(), vals.max(), samples)
+        )
+    return np.stack(cols, axis=1), (samples,)
+
+
+class Placements:
+    """The axis-value vectors of a sweep, by flat index, without materialising a grid: ``take(idx)``
+    returns (len(idx), n_axes) values. Random samples are drawn once, in full (seeded), on first use."""
+
+    def __init__(self, axes, samples, seed):
+        self.axes, self.samples, self.seed = axes, samples, seed
+        self.shape = (samples,) if samples is not None else tuple(len(a[3]) for a in axes)
+        self._drawn = None
+
+    def __len__(self) -> int:
+        return int(np.prod(self.shape))
+
+    def take(self, idx) -> np.ndarray:
+        idx = np.asarray(idx, np.int64)
+        if self.samples is not None:
+            if self._drawn is None:
+                self._drawn = placements(self.axes, self.samples, self.seed)[0]
+            return self._drawn[idx]
+        sub = np.unravel_index(idx, self.shape)
+        return np.stack([a[3][i] for a, i in zip(self.axes, sub)], axis=1)
+
+
+def count_placements(axes, samples) -> int:
+    """Number of placements of a sweep, without making them."""
+    return samples if samples is not None else int(np.prod([len(a[3]) for a in axes]))
+
+
+def _spec_hash(spec: dict) -> str:
+    return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def chunk_size(scene, memory_mb: int | float) -> int:
+    """Placements per chunk from a memory budget (tableaux, programs and results, with a 3x margin)."""
+    q, c, h = (3, 2, 2) if scene.dim == 2 else (6, 3, scene.friction_edges)
+    R = max(q + c * scene.r, q * scene.m)
+    N = (scene.n + scene.r) * h
+    per = (scene.m + 1) * 2 * q * ((R + 2) * (N + 1) + R * N + R) * 8 * 3
+    return int(max(256, min(1 << 20, memory_mb * 2**20 // per)))
+
+
+# A sweep beyond these is refused unless the caller says yes (``confirm=True``; the CLI's ``--yes``).
+LIMIT_PLACEMENTS = 10**8
+LIMIT_DISK_BYTES = 20 * 2**30
+
+
+def estimate(scene, P: int) -> dict:
+    """Rough size of a sweep before it runs: placements, disk for the chunk files, and time on a 2-core CPU
+    (from the programs' tableau sizes; calibrated on three discs with three fingers, about 10^4/s)."""
+    q, c, h = (3, 2, 2) if scene.dim == 2 else (6, 3, scene.friction_edges)
+    R = max(q + c * scene.r, q * scene.m)
+    N = (scene.n + scene.r) * h
+    work = (scene.m + 1) * 2 * q * (R + 2) * (N + 1) * R
+    per_placement_bytes = scene.m + 3 + 16 + 4
+    return {"placements": P, "disk_bytes": P * per_placement_bytes, "seconds": P * work / 3e8}
+
+
+def _human(x: float, unit: str) -> str:
+    for prefix in ("", "k", "M", "G", "T", "P"):
+        if abs(x) < 1000:
+            return f"{x:.3g} {prefix}{unit}"
+        x /= 1000
+    return f"{x:.3g} E{unit}"
+
+
+def check_size(scene, P: int, confirm: bool) -> dict:
+    """The estimate of :func:`estimate`; raises :class:`SpecError` beyond the limits unless ``confirm``."""
+    est = estimate(scene, P)
+    if not confirm and (P > LIMIT_PLACEMENTS or est["disk_bytes"] > LIMIT_DISK_BYTES):
+        raise SpecError(
+            f"the sweep has {P:,} placements (about {_human(est['disk_bytes'], 'B')} of chunk files and "
+            f"{_human(est['seconds'] / 3600, 'h')} on a 2-core CPU), beyond the limit of "
+            f"{LIMIT_PLACEMENTS:,} placements or {_human(LIMIT_DISK_BYTES, 'B')}: reduce the axes, use "
+            '"samples", or confirm (--yes)'
+        )
+    return est
