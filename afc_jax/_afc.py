@@ -14,7 +14,7 @@ import functools
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float, Int
+from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ._grasp import (
     _mass_blocks,
@@ -79,24 +79,24 @@ class AFCResult(eqx.Module):
     mass 1, radius of gyration 1, see :func:`afc_jax.scales`): invariant under any change of units.
     """
 
-    first_per_object: Bool[Array, "B M"]
-    first_per_object_decided: Bool[Array, "B M"]
-    first_kind: Bool[Array, " B"]
-    first_decided: Bool[Array, " B"]
-    second_kind: Bool[Array, " B"]
-    second_decided: Bool[Array, " B"]
-    quality_first_per_object: Float[Array, "B M"]
-    quality_first: Float[Array, " B"]
-    quality_second: Float[Array, " B"]
-    quality_first_unitless: Float[Array, " B"]
-    quality_second_unitless: Float[Array, " B"]
-    z_first: Float[Array, "B M q2"]
-    z_second: Float[Array, "B q2"]
-    status_first: Int[Array, "B M q2"]
-    status_second: Int[Array, "B q2"]
-    rank_DB: Int[Array, " B"]
-    rank_DO: Int[Array, " B"]
-    iterations: Int[Array, " B"]
+    first_per_object: Bool[ArrayLike, "B M"]
+    first_per_object_decided: Bool[ArrayLike, "B M"]
+    first_kind: Bool[ArrayLike, " B"]
+    first_decided: Bool[ArrayLike, " B"]
+    second_kind: Bool[ArrayLike, " B"]
+    second_decided: Bool[ArrayLike, " B"]
+    quality_first_per_object: Float[ArrayLike, "B M"]
+    quality_first: Float[ArrayLike, " B"]
+    quality_second: Float[ArrayLike, " B"]
+    quality_first_unitless: Float[ArrayLike, " B"]
+    quality_second_unitless: Float[ArrayLike, " B"]
+    z_first: Float[ArrayLike, "B M q2"]
+    z_second: Float[ArrayLike, "B q2"]
+    status_first: Int[ArrayLike, "B M q2"]
+    status_second: Int[ArrayLike, "B q2"]
+    rank_DB: Int[ArrayLike, " B"]
+    rank_DO: Int[ArrayLike, " B"]
+    iterations: Int[ArrayLike, " B"]
 
 
 def unit_factors(q: int, d: int, mass, length):

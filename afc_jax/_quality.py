@@ -32,7 +32,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float
+from jaxtyping import Array, ArrayLike, Float
 
 from ._afc import lp_programs, unit_factors
 from ._grasp import normalise
@@ -86,9 +86,9 @@ class Quality(eqx.Module):
     """Quality of a batch (leading axis B; M padded objects): Q_first per object (0 for padded objects),
     Q_first = min over objects, Q_second. Exact values are 0 where the kind fails."""
 
-    first_per_object: Float[Array, "B M"]
-    first: Float[Array, " B"]
-    second: Float[Array, " B"]
+    first_per_object: Float[ArrayLike, "B M"]
+    first: Float[ArrayLike, " B"]
+    second: Float[ArrayLike, " B"]
 
 
 def _program_values(batch: SceneBatch, tau):
@@ -117,7 +117,9 @@ def _program_values(batch: SceneBatch, tau):
 
 
 def quality(
-    batch: SceneBatch, tau: float | Float[Array, ""] | None = None, softness: float | Float[Array, ""] | None = None
+    batch: SceneBatch,
+    tau: float | Float[ArrayLike, "*b"] | None = None,
+    softness: float | Float[ArrayLike, "*b"] | None = None,
 ) -> Quality:
     """Q_first (per object and overall) and Q_second of every scene of ``batch``, differentiable.
 

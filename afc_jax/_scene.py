@@ -461,12 +461,25 @@ def pack(
     )
 
 
+def _pow2(x: int, low: int) -> int:
+    return max(low, 1 << max(x - 1, 0).bit_length()) if x > 0 else 0
+
+
+def coarse_key(key: tuple) -> tuple:
+    """A padded shape rounded up to few values (objects 1, 2, 4, ...; fingers 4, 8, 16, ...; object contacts
+    0, 2, 4, ...): what small calls use, so that a loop of ``check`` over scenes of many sizes compiles
+    a handful of times."""
+    dim, h, M, F, C = key
+    return (dim, h, _pow2(M, 1), _pow2(F, 4), _pow2(C, 2))
+
+
 def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:
     """Group scene indices by padded shape key ``(dim, edges, M, F, C)``.
 
     Sizes are bucketed (:func:`bucket_size`); buckets holding fewer than ``min_group`` scenes are merged
     into one shape per (dim, edges), the elementwise maximum of theirs, so a file of many small mixed
-    scenes compiles once per dimension while a large uniform batch keeps its tight shape.
+    scenes compiles once per dimension while a large uniform batch keeps its tight shape. A call with
+    fewer than ``min_group`` scenes in all uses the coarse shapes of :func:`coarse_key`.
     """
     exact: dict[tuple, list[int]] = {}
     for k, s in enumerate(scenes):
@@ -481,6 +494,8 @@ def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[
             small.setdefault(key[:2], []).append(key)
     for head, keys in small.items():
         merged = head + tuple(max(k[i] for k in keys) for i in (2, 3, 4))
+        if len(scenes) < min_group:
+            merged = coarse_key(merged)
         out.setdefault(merged, [])
         for k in keys:
             out[merged].extend(exact[k])
