@@ -131,6 +131,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
     cache = str(work / "cache")
     if name.endswith("_check"):
         scenes = check_scenes(name, count)
+        count = len(scenes)
         path = work / "scenes.jsonl"
         path.write_text("".join(json.dumps(s) + "\n" for s in scenes))
         cmd = ["afc-jax", "check", "--json", "--quiet", str(path)]
@@ -161,7 +162,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
     ref = [oracle(scenes[k], all_values=True) for k in pick]
     t_highs = time.perf_counter() - t0
     agree = sum(
-        (o["first_kind"]["holds"], o["first_kind"]["per_object"], o["second_kind"]["holds"]) == keys[k]
+        (o["first_kind"], tuple(o["per_object"]), o["second_kind"]) == (keys[k][0], tuple(keys[k][1]), keys[k][2])
         for o, k in zip(ref, pick)
     )
     highs_rate = len(pick) / t_highs
