@@ -8,6 +8,7 @@ Validation is host-side and plain Python (it must name the field that is wrong);
 from __future__ import annotations
 
 import difflib
+import json
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -62,6 +63,12 @@ class Scene:
     @property
     def edges_per_contact(self) -> int:
         return 2 if self.dim == 2 else self.friction_edges
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Scene) and self.to_json() == other.to_json()
+
+    def __hash__(self) -> int:
+        return hash(json.dumps(self.to_json(), sort_keys=True))
 
     def to_json(self) -> dict:
         """The scene in the scene format of ``docs/model.md``."""
@@ -367,16 +374,6 @@ class SceneBatch(eqx.Module):
     contact_mask: Bool[ArrayLike, "*b C"]
     dim: int = eqx.field(static=True)
     friction_edges: int = eqx.field(static=True)
-
-    @property
-    def shape_key(self) -> tuple:
-        return (
-            self.dim,
-            self.friction_edges,
-            self.positions.shape[1],
-            self.finger_points.shape[1],
-            self.contact_points.shape[1],
-        )
 
 
 def bucket_size(x: int) -> int:

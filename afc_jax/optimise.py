@@ -32,7 +32,7 @@ import optax
 from ._afc import analyse_batch_impl
 from ._config import float64
 from ._quality import quality
-from ._scene import SceneBatch, SceneError, pack, parse_scene
+from ._scene import Scene, SceneBatch, SceneError, pack, parse_scene
 
 
 def _template(scene: dict, fingers: int, mu: float | None):
@@ -40,7 +40,7 @@ def _template(scene: dict, fingers: int, mu: float | None):
     s = dict(scene)
     parse_scene({**s, "fingers": []})  # the objects and contacts first: their errors name their own fields
     if mu is not None and not (np.isfinite(mu) and mu >= 0):
-        raise ValueError(f"optimise: mu must be a finite number >= 0, got {mu!r}")
+        raise ValueError(f"mu must be a finite number >= 0, got {mu!r}")
     if mu is None:
         mus = [f["mu"] for f in scene.get("fingers", [])] or [c["mu"] for c in scene.get("object_contacts", [])]
         mu = float(np.mean(mus)) if mus else 1.0
@@ -159,7 +159,7 @@ def _exact(base, radii, objs, u, clearance, careful=False):
 
 @float64
 def optimise(
-    scene: dict,
+    scene: dict | Scene,
     fingers: int,
     kind: str = "second",
     *,
@@ -183,10 +183,12 @@ def optimise(
     ``verdicts``, the ``success_rate`` over the starts, per-snapshot convergence (``steps``, best exact Q,
     fraction of starts that succeed), the smoothed Q history and the wall time of the jitted search.
     """
+    if isinstance(scene, Scene):
+        scene = scene.to_json()
     if kind not in ("first", "second"):
-        raise ValueError(f"optimise: kind must be 'first' or 'second', got {kind!r}")
+        raise ValueError(f"kind must be 'first' or 'second', got {kind!r}")
     if not isinstance(fingers, int) or fingers < 1:
-        raise ValueError(f"optimise: fingers must be a positive integer, got {fingers!r}")
+        raise ValueError(f"fingers must be a positive integer, got {fingers!r}")
     template, mu = _template(scene, fingers, mu)
     base = jax.tree_util.tree_map(lambda x: x[0], pack([template]))
     radii = jnp.asarray(template.radii)

@@ -32,7 +32,7 @@ import numpy as np
 
 from ._chunks import RESULTS, _compute_chunk, recompute_chunk, write_samples
 from ._config import float64
-from ._scene import pack
+from ._scene import Scene, pack
 from ._spec import (
     LIMIT_DISK_BYTES,
     LIMIT_PLACEMENTS,
@@ -82,6 +82,8 @@ def run_sweep(
     its workers, which must see ``out`` at the same path (see ``afc_jax.distributed``).
     One process writes a folder at a time (a second one gets :class:`afc_jax._store.StoreBusy`); sweeps
     beyond :data:`LIMIT_PLACEMENTS` need ``confirm=True``."""
+    if isinstance(spec, dict) and isinstance(spec.get("scene"), Scene):
+        spec = {**spec, "scene": spec["scene"].to_json()}
     if not (isinstance(memory_mb, (int, float)) and memory_mb > 0):
         raise SpecError(f"memory_mb: must be a positive number, got {memory_mb!r}")
     if type(samples_out) is not int or samples_out < 0:

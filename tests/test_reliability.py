@@ -405,3 +405,26 @@ def test_a_kind_that_holds_nowhere_is_said_so_and_the_backend_is_left_alone(tmp_
     )
     p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert p.stdout.strip() == "svg", p.stderr
+
+
+def test_sweep_and_optimise_take_a_scene_too(tmp_path):
+    from afc_jax.optimise import optimise
+
+    scene = afc_jax.parse_scene(SPEC["scene"])
+    a = run_sweep(SPEC, tmp_path / "a", samples_out=0)
+    b = run_sweep({**SPEC, "scene": scene}, tmp_path / "b", samples_out=0)
+    assert a["counts"] == b["counts"]
+    np.testing.assert_array_equal(np.load(tmp_path / "a" / "sweep.npz")["quality_first"],
+                                  np.load(tmp_path / "b" / "sweep.npz")["quality_first"])
+    small = dict(starts=4, steps=3, seed=1)
+    r1 = optimise(gen.line_of_discs(2), 3, "second", **small)
+    r2 = optimise(afc_jax.parse_scene(gen.line_of_discs(2)), 3, "second", **small)
+    assert r1["success_rate"] == r2["success_rate"] and r1["best_quality"] == r2["best_quality"]
+    with pytest.raises(ValueError, match="^kind must be"):  # library messages carry no CLI prefix
+        optimise(gen.line_of_discs(2), 3, "third")
+
+
+def test_scenes_compare_and_hash_by_content():
+    a, b = afc_jax.parse_scene(SCENE), afc_jax.parse_scene(copy.deepcopy(SCENE))
+    assert a == b and hash(a) == hash(b) and len({a, b}) == 1
+    assert a != afc_jax.parse_scene(gen.paper_case(1))
