@@ -69,7 +69,8 @@ def heatmap(npz_path: str | Path, kind: str, out_png: str | Path | None = None, 
     x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
     fig = Figure(figsize=(5.5, 4.7))
     ax = fig.subplots()
-    im = ax.pcolormesh(x, y, Q.T, shading="nearest", cmap="viridis")
+    top = float(Q.max()) if Q.max() > 0 else 1.0  # Q >= 0; a kind that holds nowhere gets the colour of 0
+    im = ax.pcolormesh(x, y, Q.T, shading="nearest", cmap="viridis", vmin=0.0, vmax=top)
     if (Q > 0).any() and (Q == 0).any():
         ax.contour(x, y, (Q.T > 0).astype(float), levels=[0.5], colors="w", linewidths=1.0)
     elif not (Q > 0).any():

@@ -30,3 +30,20 @@ def key_ours(rep: dict) -> tuple:
 def key_ref(o: dict) -> tuple:
     """The same of an oracle answer or a reference record of public.jsonl."""
     return (o["first_kind"], tuple(o["per_object"]), o["second_kind"])
+
+
+def degenerate_family(rng, count: int) -> list[dict]:
+    """The paper-like degenerate family: collinear chains with fingers on the axes, mu on the boundary values."""
+    from afc_jax import generate as gen
+
+    return [
+        gen.random_scene(
+            rng,
+            int(rng.choice([2, 3])),
+            int(rng.integers(1, 5)),
+            int(rng.integers(2, 9)),
+            degenerate=True,
+            mu=float(rng.choice([0.0, 0.5, 1.0])),
+        )
+        for _ in range(count)
+    ]

@@ -5,7 +5,7 @@ import pytest
 
 import afc_jax
 from afc_jax import generate as gen
-from conftest import key_ours, key_ref
+from conftest import degenerate_family, key_ours, key_ref
 from highs_oracle import OracleUnknown, oracle
 
 N_SCENES = 2000
@@ -14,19 +14,8 @@ N_SCENES = 2000
 @pytest.fixture(scope="module")
 def random_set():
     scenes = gen.random_scenes(N_SCENES, seed=2024)
-    # the paper-like degenerate family: collinear chains with fingers on the axes, mu on the boundary values
     rng = np.random.default_rng(7)
-    for _ in range(100):
-        scenes.append(
-            gen.random_scene(
-                rng,
-                int(rng.choice([2, 3])),
-                int(rng.integers(1, 5)),
-                int(rng.integers(2, 9)),
-                degenerate=True,
-                mu=float(rng.choice([0.0, 0.5, 1.0])),
-            )
-        )
+    scenes += degenerate_family(rng, 100)
     # chains of discs with end fingers and a few more on the rims: where the first kind holds without the second
     for _ in range(100):
         m = int(rng.integers(2, 5))

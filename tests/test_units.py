@@ -13,7 +13,7 @@ import pytest
 
 import afc_jax
 from afc_jax import generate as gen
-from conftest import key_ours
+from conftest import degenerate_family, key_ours
 
 UNITS = {  # name: (length factor s, mass factor k, shift in object sizes)
     "mm_g": (1000.0, 1000.0, 0.0),
@@ -41,18 +41,7 @@ def rescale(scene, s, k, shift):
 @pytest.fixture(scope="module")
 def oracle_style():
     scenes = gen.random_scenes(400, seed=11)
-    rng = np.random.default_rng(3)
-    for _ in range(40):  # collinear chains with fingers on the axes: the degenerate family
-        scenes.append(
-            gen.random_scene(
-                rng,
-                int(rng.choice([2, 3])),
-                int(rng.integers(1, 5)),
-                int(rng.integers(2, 9)),
-                degenerate=True,
-                mu=float(rng.choice([0.0, 0.5, 1.0])),
-            )
-        )
+    scenes += degenerate_family(np.random.default_rng(3), 40)  # collinear chains, fingers on the axes
     return scenes, afc_jax.analyse(scenes, details=True)
 
 
