@@ -246,13 +246,17 @@ def cmd_optimise(args) -> int:
 
 
 def _configure_process() -> None:
-    """The CLI owns its process: float64 everywhere and JAX's persistent compilation cache."""
+    """The CLI owns its process: float64 everywhere, JAX's persistent compilation cache, and warnings
+    (a chunk file recomputed, ...) printed as one line each."""
+    import warnings
+
     import jax
 
     from ._config import enable_compilation_cache
 
     jax.config.update("jax_enable_x64", True)
     enable_compilation_cache()
+    warnings.formatwarning = lambda message, category, *args, **kwargs: f"afc-jax: warning: {message}\n"
 
 
 def _invalid(command: str, checks: list[tuple[str, bool, str]]) -> int:
