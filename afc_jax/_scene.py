@@ -256,6 +256,36 @@ FINGER_KEYS = ("object", "point", "normal", "mu", "name")
 CONTACT_KEYS = ("objects", "point", "normal", "mu")
 
 
+MAX_OFFSET = 1e10  # how far from the origin, in the scene's own size, a point may lie (float64 levers)
+
+
+def _check_resolution(dim, pos, mass, iner, groups) -> None:
+    """Refuse a scene so far from the origin, for its size, that float64 cannot resolve its levers (a point
+    1e50 away from the origin with parts 1 across has no lever left at all)."""
+    J = [float(x) if dim == 2 else float(np.trace(x)) / 2 for x in iner]
+    low = math.sqrt(sum(J) / sum(mass))  # L >= this: a cheap test first, the exact one only when it fails
+    biggest = max(max(map(abs, v)) for v in [*pos, *(p for _, pts, _ in groups for p in pts)])
+    if biggest <= MAX_OFFSET * low:
+        return
+    P = np.asarray(pos, float).reshape(-1, dim)
+    w = np.asarray(mass, float)
+    pG = (w[:, None] * P).sum(0) / w.sum()
+    L = float(np.sqrt(((w * ((P - pG) ** 2).sum(1)).sum() + sum(J)) / w.sum()))
+    where = [("objects", P, "position")] + [(n, np.asarray(x, float).reshape(-1, dim), f) for n, x, f in groups]
+    for name, X, field in where:
+        if not len(X):
+            continue
+        far = np.abs(X).max(axis=1)
+        k = int(np.argmax(far))
+        if far[k] > MAX_OFFSET * L:
+            raise SceneError(
+                f"{name}[{k}].{field}",
+                f"lies {far[k]:.3g} from the origin, {far[k] / L:.3g} times the "
+                f"scene's size (radius of gyration {L:.3g}): float64 cannot resolve its levers there; "
+                "move the scene nearer the origin",
+            )
+
+
 def parse_scene(data: Any) -> Scene:
     """Validate one scene in the scene format of ``docs/model.md`` (a dict) and return a :class:`Scene`.
 
@@ -329,6 +359,7 @@ def parse_scene(data: Any) -> Scene:
             f"about {need / 2**30:.1f} GiB (limit {MAX_SCENE_BYTES / 2**30:.0f} GiB; m = {m} objects, "
             f"{len(fingers)} fingers, {len(contacts)} object contacts)",
         )
+    _check_resolution(dim, pos, mass, iner, [("fingers", fp, "point"), ("object_contacts", cp, "point")])
     d = dim
     return Scene(
         dim=dim,

@@ -428,3 +428,20 @@ def test_scenes_compare_and_hash_by_content():
     a, b = afc_jax.parse_scene(SCENE), afc_jax.parse_scene(copy.deepcopy(SCENE))
     assert a == b and hash(a) == hash(b) and len({a, b}) == 1
     assert a != afc_jax.parse_scene(gen.paper_case(1))
+
+
+def test_a_scene_too_far_from_the_origin_for_its_size_is_refused():
+    far = copy.deepcopy(SCENE)
+    for o in far["objects"]:
+        o["position"][0] += 1e50
+    for c in far["fingers"] + far["object_contacts"]:
+        c["point"][0] += 1e50
+    with pytest.raises(SceneError) as e:
+        afc_jax.parse_scene(far)
+    assert e.value.field == "objects[0].position" and "move the scene nearer the origin" in e.value.message
+    near = copy.deepcopy(SCENE)
+    for o in near["objects"]:
+        o["position"][0] += 1e6
+    for c in near["fingers"] + near["object_contacts"]:
+        c["point"][0] += 1e6
+    assert afc_jax.check(near)["second_kind"]["holds"] is True  # a million sizes away is still resolved
