@@ -35,7 +35,7 @@ _place_batch = jax.jit(_place_all, static_argnames="axes")
 
 
 def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:
-    """Full scenes (the note's format) of the given placements, built with the same device code."""
+    """Full scenes (dicts in the scene format) of the given placements, built with the same device code."""
     placed = jax.device_get(_place_batch(base, radii, vals, static_axes))
     out = []
     for b in range(len(vals)):
