@@ -140,7 +140,7 @@ def analyse_batch_impl(
     """Traceable body of :func:`analyse_batch`. The programs are solved for the normalised scene
     (:func:`afc_jax.normalise`), so verdicts do not depend on units or position."""
     exact = jax.vmap(scales)(batch)
-    batch, sc = jax.vmap(normalise)(batch)
+    batch, sc = jax.vmap(normalise)(batch, exact)
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
