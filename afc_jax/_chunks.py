@@ -13,7 +13,8 @@ from . import distributed
 from ._config import float64
 from ._placement import place_all as _place_all
 from ._placement import solve_placements as _solve_chunk_impl
-from ._scene import pack
+from ._placement import base_batch
+from ._scene import unpack
 from ._spec import Placements, load_spec
 from ._store import atomic_write_text
 
@@ -23,49 +24,30 @@ RESULTS = ("first_kind", "first_kind_all", "second_kind", "quality_first", "qual
 _solve_chunk = jax.jit(_solve_chunk_impl, static_argnames=("axes", "careful"))
 
 
-def _solve(base, radii, vals, axes, careful=False):
+def _solve(base, geo, vals, axes, careful=False):
     """One chunk on one device, or sharded over the local devices when there are several
     (``afc_jax.distributed.solve_sharded``; ``AFC_JAX_MULTI_DEVICE=0`` turns that off)."""
     if distributed.use_multi_device():
-        return distributed.solve_sharded(base, radii, vals, axes, careful)
-    return _solve_chunk(base, radii, vals, axes, careful=careful)
+        return distributed.solve_sharded(base, geo, vals, axes, careful)
+    return _solve_chunk(base, geo, vals, axes, careful=careful)
 
 
 _place_batch = jax.jit(_place_all, static_argnames="axes")
 
 
-def _placed_scenes(scene, base, radii, static_axes, vals) -> list[dict]:
+def _placed_scenes(scene, base, geo, static_axes, vals) -> list[dict]:
     """Full scenes (dicts in the scene format) of the given placements, built with the same device code."""
-    placed = jax.device_get(_place_batch(base, radii, vals, static_axes))
-    out = []
-    for b in range(len(vals)):
-        s = scene.to_json()
-        for i, o in enumerate(s["objects"]):
-            o["position"] = placed.positions[b, i].tolist()
-        for j, f in enumerate(s["fingers"]):
-            f.update(
-                object=int(placed.finger_objects[b, j]),
-                point=placed.finger_points[b, j].tolist(),
-                normal=placed.finger_normals[b, j].tolist(),
-                mu=float(placed.finger_mu[b, j]),
-            )
-        for t, c in enumerate(s["object_contacts"]):
-            c.update(
-                point=placed.contact_points[b, t].tolist(),
-                normal=placed.contact_normals[b, t].tolist(),
-                mu=float(placed.contact_mu[b, t]),
-            )
-        out.append(s)
-    return out
+    placed = jax.device_get(_place_batch(base, geo, vals, static_axes))
+    return [unpack(placed, scene, b).to_json() for b in range(len(vals))]
 
 
 def write_samples(
-    out: Path, scene, base, radii, static_axes, pl: Placements, shape, arrays, count: int, seed: int = 0
+    out: Path, scene, base, geo, static_axes, pl: Placements, shape, arrays, count: int, seed: int = 0
 ) -> int:
     """``out/samples.jsonl``: a seeded random sample of the sweep's placements as full scenes, each with
     its grid index and verdicts, for re-checking a sweep with another tool. Returns the number written."""
     pick = np.sort(np.random.default_rng(seed).choice(len(pl), min(count, len(pl)), replace=False))
-    scenes = _placed_scenes(scene, base, radii, static_axes, pl.take(pick))
+    scenes = _placed_scenes(scene, base, geo, static_axes, pl.take(pick))
     lines = []
     for flat, s in zip(pick, scenes):
         idx = np.unravel_index(flat, shape)
@@ -83,7 +65,7 @@ def write_samples(
     return len(pick)
 
 
-def _compute_chunk(base, radii, static_axes, pl: Placements, start: int, size: int) -> dict:
+def _compute_chunk(base, geo, static_axes, pl: Placements, start: int, size: int) -> dict:
     """Results of placements ``start .. start + size - 1`` (the last chunk is padded to ``size`` with its
     first placement: one shape, one compilation). A chunk with an unfinished program is solved again with
     the careful settings, which replace the unfinished placements' results."""
@@ -91,9 +73,9 @@ def _compute_chunk(base, radii, static_axes, pl: Placements, start: int, size: i
     vals = np.zeros((size, len(pl.axes)))
     vals[:n] = pl.take(np.arange(start, start + n))
     vals[n:] = vals[0]
-    res = jax.device_get(_solve(base, radii, vals, static_axes))
+    res = jax.device_get(_solve(base, geo, vals, static_axes))
     if res["undecided"][:n].any():
-        again = jax.device_get(_solve(base, radii, vals, static_axes, careful=True))
+        again = jax.device_get(_solve(base, geo, vals, static_axes, careful=True))
         use = res["undecided"] & ~again["undecided"]
         res = {key: np.where(use.reshape(use.shape + (1,) * (v.ndim - 1)), again[key], v) for key, v in res.items()}
     return {key: np.asarray(v)[:n] for key, v in res.items()}
@@ -102,10 +84,10 @@ def _compute_chunk(base, radii, static_axes, pl: Placements, start: int, size: i
 @float64
 def recompute_chunk(spec: dict, k: int, size: int) -> dict:
     """Chunk ``k`` of a sweep with chunks of ``size`` placements, computed afresh (to check files on disk)."""
-    scene, radii, axes, samples, seed = load_spec(spec)
-    base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
+    scene, geo, axes, samples, seed = load_spec(spec)
+    base = base_batch(scene, geo)
     return _compute_chunk(
-        base, radii, tuple((kind, i, d) for _, kind, i, _, d in axes), Placements(axes, samples, seed), k * size, size
+        base, geo, tuple((kind, i, d) for _, kind, i, _, d in axes), Placements(axes, samples, seed), k * size, size
     )
 
 

@@ -7,25 +7,35 @@ Validation is host-side and plain Python (it must name the field that is wrong);
 
 from __future__ import annotations
 
-import difflib
+import dataclasses
 import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 from collections.abc import Sequence
 
 import equinox as eqx
+import jax
 import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
-
-class SceneError(ValueError):
-    """A scene failed validation. ``field`` names the offending field, e.g. ``fingers[2].normal``."""
-
-    def __init__(self, field: str, message: str):
-        self.field = field
-        self.message = message
-        super().__init__(f"{field}: {message}" if field else message)
+from ._auto_contacts import auto_contacts, scene_size
+from ._shapes import ROUND, object_mass, parse_shape, round_shape
+from ._validate import (  # noqa: F401  (SceneError and the limits are re-exported)
+    MAX_MAGNITUDE,
+    MIN_POSITIVE,
+    SceneError,
+    _check_keys,
+    _get,
+    _index,
+    _is_number,
+    _list,
+    _number,
+    _show,
+    _unit,
+    _vector,
+)
 
 
 @dataclass(frozen=True)
@@ -46,7 +56,8 @@ class Scene:
     contact_normals: np.ndarray  # (r, d), unit
     contact_mu: np.ndarray  # (r,)
     friction_edges: int = 8
-    radii: np.ndarray | None = None  # (m,), optional, for drawing and builders
+    radii: np.ndarray | None = None  # (m,) when every object is a disc or sphere
+    shapes: tuple | None = None  # (m,) Shape or None per object (afc_jax._shapes), when any has one
 
     @property
     def m(self) -> int:
@@ -76,8 +87,11 @@ class Scene:
         for i in range(self.m):
             o: dict[str, Any] = {"position": self.positions[i].tolist(), "mass": float(self.masses[i])}
             o["inertia"] = float(self.inertias[i, 0, 0]) if self.dim == 2 else self.inertias[i].tolist()
-            if self.radii is not None:
-                o["radius"] = float(self.radii[i])
+            shape = self.shapes[i] if self.shapes is not None else None
+            if shape is not None and shape.kind == ROUND:
+                o["radius"] = float(shape.radius)
+            elif shape is not None:
+                o["shape"] = shape.spec
             objs.append(o)
         out: dict[str, Any] = {"dim": self.dim}
         if self.dim == 3:
@@ -102,120 +116,6 @@ class Scene:
             for t in range(self.r)
         ]
         return out
-
-
-# ----------------------------------------------------------------------------------------- validation
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
-# Magnitudes afc-jax accepts: every number of a scene within [-MAX, MAX], masses and inertias at least
-# MIN_POSITIVE. Beyond these the products formed by the programs (mass x length^2, ...) leave float64.
-MAX_MAGNITUDE = 1e100
-MIN_POSITIVE = 1e-100
-
-
-def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) -> float:
-    if (
-        type(x) is float
-        and math.isfinite(x)
-        and abs(x) <= MAX_MAGNITUDE
-        and (x >= MIN_POSITIVE if positive else (x >= 0 if nonneg else True))
-    ):
-        return x  # fast path
-    where = where + suffix
-    if not _is_number(x):
-        raise SceneError(where, f"must be a number, got {_show(x)}")
-    try:
-        v = float(x)
-    except OverflowError:
-        v = math.copysign(math.inf, x)
-    if not math.isfinite(v):
-        raise SceneError(where, f"must be finite, got {v}")
-    if positive and not v > 0:
-        raise SceneError(where, f"must be positive, got {v}")
-    if nonneg and v < 0:
-        raise SceneError(where, f"must be >= 0, got {v}")
-    if abs(v) > MAX_MAGNITUDE:
-        raise SceneError(
-            where,
-            f"magnitude {v:.3g} is outside what afc-jax solves in float64 "
-            f"(|x| <= {MAX_MAGNITUDE:g}): express the scene in other units",
-        )
-    if positive and v < MIN_POSITIVE:
-        raise SceneError(
-            where, f"{v:.3g} is too small for float64 products (>= {MIN_POSITIVE:g}): express the scene in other units"
-        )
-    return v
-
-
-def _check_keys(d: dict, allowed: tuple[str, ...], where: str) -> None:
-    """Unknown keys are errors (a misspelt key must not be read as 'absent'), with the closest valid name."""
-    for key in d:
-        if key not in allowed:
-            close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
-            hint = f"; did you mean `{close[0]}`?" if close else f"; valid fields: {', '.join(allowed)}"
-            raise SceneError(f"{where}.{key}" if where else str(key), f"unknown field{hint}")
-
-
-_NUM = (float, int)
-
-
-def _vector(x, d: int, where: str, suffix: str = "") -> list:
-    if type(x) is list and len(x) == d:  # fast path: plain finite numbers
-        try:
-            if all(type(c) in _NUM for c in x) and math.isfinite(math.fsum(x)) and max(map(abs, x)) <= MAX_MAGNITUDE:
-                return x
-        except (OverflowError, ValueError):  # fsum of inf and -inf raises ValueError
-            pass
-    where = where + suffix
-    if not isinstance(x, (list, tuple)):
-        raise SceneError(where, f"must be a list of {d} numbers, got {_show(x)}")
-    if len(x) != d:
-        raise SceneError(where, f"must have {d} components (dim = {d}), got {len(x)}")
-    return [_number(v, f"{where}[{k}]") for k, v in enumerate(x)]
-
-
-def _unit(x, d: int, where: str, suffix: str = "") -> list:
-    v = _vector(x, d, where, suffix)
-    norm = math.hypot(*v)
-    if not norm > 1e-12:
-        raise SceneError(where + suffix, "is a zero vector; a contact normal must be non-zero")
-    return [c / norm for c in v]
-
-
-def _index(x, m: int, where: str, suffix: str = "") -> int:
-    if type(x) is int and 0 <= x < m:
-        return x  # fast path
-    where = where + suffix
-    if not (isinstance(x, int) and not isinstance(x, bool)):
-        if isinstance(x, float) and x.is_integer():
-            x = int(x)
-        else:
-            raise SceneError(where, f"must be an object index (integer), got {_show(x)}")
-    if not 0 <= x < m:
-        raise SceneError(where, f"object index {x} is out of range: the scene has {m} object(s), indices 0..{m - 1}")
-    return x
-
-
-def _get(d: dict, key: str, where: str):
-    try:
-        return d[key]
-    except KeyError:
-        raise SceneError(f"{where}.{key}" if where else key, "missing required field") from None
-
-
-def _list(x, where: str) -> list:
-    if not isinstance(x, list):
-        raise SceneError(where, f"must be a list, got {_show(x)}")
-    return x
-
-
-def _show(x) -> str:
-    s = repr(x)
-    return s if len(s) <= 40 else s[:37] + "..."
 
 
 def _inertia(x, dim: int, where: str) -> np.ndarray | float:
@@ -250,9 +150,14 @@ def program_bytes(dim: int, m: int, n: int, r: int, h: int) -> int:
     return 8 * 3 * (m + 1) * 2 * q * (R + 2) * (N + 1)
 
 
-SCENE_KEYS = ("dim", "friction_edges", "objects", "fingers", "object_contacts", "name", "comment")
-OBJECT_KEYS = ("position", "mass", "inertia", "radius", "name")
-FINGER_KEYS = ("object", "point", "normal", "mu", "name")
+SCENE_KEYS = (
+    "dim", "friction_edges", "objects", "fingers", "object_contacts", "contact_mu", "contact_tolerance", "name",
+    "comment",
+)  # fmt: skip
+OBJECT_KEYS = ("position", "mass", "inertia", "radius", "shape", "density", "name")
+FINGER_KEYS = ("object", "point", "normal", "direction", "mu", "name")
+DEFAULT_CONTACT_MU = 0.5  # mu of automatic object contacts without a scene-level contact_mu
+DEFAULT_CONTACT_TOLERANCE = 1e-6  # gap (relative to the scene's size) within which shapes touch
 CONTACT_KEYS = ("objects", "point", "normal", "mu")
 
 
@@ -286,11 +191,12 @@ def _check_resolution(dim, pos, mass, iner, groups) -> None:
             )
 
 
-def parse_scene(data: Any) -> Scene:
+def parse_scene(data: Any, base_dir: str | Path | None = None) -> Scene:
     """Validate one scene in the scene format of ``docs/model.md`` (a dict) and return a :class:`Scene`.
 
     Raises :class:`SceneError` naming the field that is wrong. A dict of the form
-    ``{"scene": {...}, ...}`` (as in the sample case files) is unwrapped.
+    ``{"scene": {...}, ...}`` (as in the sample case files) is unwrapped. Mesh files named by the scene are
+    read relative to ``base_dir`` (the scene file's folder; the working directory if None).
     """
     if isinstance(data, Scene):
         return data
@@ -308,20 +214,30 @@ def parse_scene(data: Any) -> Scene:
     objects = _list(_get(data, "objects", ""), "objects")
     if not objects:
         raise SceneError("objects", "a scene needs at least one object")
-    pos, mass, iner, radii = [], [], [], []
-    has_radius = True
+    pos, mass, iner, shapes = [], [], [], []
     for i, o in enumerate(objects):
         w = f"objects[{i}]"
         if not isinstance(o, dict):
             raise SceneError(w, f"must be a JSON object, got {_show(o)}")
         _check_keys(o, OBJECT_KEYS, w)
-        pos.append(_vector(_get(o, "position", w), dim, w, ".position"))
-        mass.append(_number(_get(o, "mass", w), w, ".mass", positive=True))
-        iner.append(_inertia(_get(o, "inertia", w), dim, w + ".inertia"))
-        if "radius" in o:
-            radii.append(_number(o["radius"], w, ".radius", positive=True))
-        else:
-            has_radius = False
+        centre = _vector(o["position"], dim, w, ".position") if "position" in o else None
+        shape = None
+        if "shape" in o:
+            if "radius" in o:
+                raise SceneError(f"{w}.radius", "give either radius (a disc or sphere) or shape, not both")
+            shape = parse_shape(o["shape"], dim, centre, f"{w}.shape", base_dir)
+        elif "radius" in o:
+            r = _number(o["radius"], w, ".radius", positive=True)
+            if centre is None:
+                raise SceneError(f"{w}.position", "missing required field")
+            shape = round_shape(dim, centre, r)
+        p, mm, I = object_mass(o, centre, shape, dim, w, _inertia)
+        if "shape" in o and "density" not in o and shape.inside_depth(p) <= 0:
+            raise SceneError(f"{w}.position", f"the mass centre {p} is not inside the object's shape")
+        pos.append(p)
+        mass.append(mm)
+        iner.append(I)
+        shapes.append(shape)
     m = len(objects)
     fingers = _list(data.get("fingers", []), "fingers")
     fo, fp, fn, fm = [], [], [], []
@@ -331,11 +247,29 @@ def parse_scene(data: Any) -> Scene:
             raise SceneError(w, f"must be a JSON object, got {_show(f)}")
         _check_keys(f, FINGER_KEYS, w)
         fo.append(_index(_get(f, "object", w), m, w, ".object"))
-        fp.append(_vector(_get(f, "point", w), dim, w, ".point"))
-        fn.append(_unit(_get(f, "normal", w), dim, w, ".normal"))
+        if "direction" in f:
+            for k in ("point", "normal"):
+                if k in f:
+                    raise SceneError(f"{w}.{k}", "give either direction or point and normal, not both")
+            u = _unit(f["direction"], dim, w, ".direction")
+            if shapes[fo[-1]] is None:
+                raise SceneError(f"{w}.direction", f"object {fo[-1]} has no shape (or radius) to place a finger on")
+            point, normal = shapes[fo[-1]].ray(pos[fo[-1]], u, f"{w}.direction")
+            fp.append(point.tolist())
+            fn.append(normal.tolist())
+        else:
+            fp.append(_vector(_get(f, "point", w), dim, w, ".point"))
+            fn.append(_unit(_get(f, "normal", w), dim, w, ".normal"))
         fm.append(_number(_get(f, "mu", w), w, ".mu", nonneg=True))
-    contacts = _list(data.get("object_contacts", []), "object_contacts")
+    contacts = data.get("object_contacts", [])
     co, cp, cn, cm = [], [], [], []
+    if contacts == "auto":
+        co, cp, cn, cm = _auto(data, dim, shapes)
+        contacts = []
+    elif "contact_mu" in data or "contact_tolerance" in data:
+        key = "contact_mu" if "contact_mu" in data else "contact_tolerance"
+        raise SceneError(key, 'applies only with "object_contacts": "auto"')
+    contacts = _list(contacts, "object_contacts")
     for t, c in enumerate(contacts):
         w = f"object_contacts[{t}]"
         if not isinstance(c, dict):
@@ -351,13 +285,13 @@ def parse_scene(data: Any) -> Scene:
         cp.append(_vector(_get(c, "point", w), dim, w, ".point"))
         cn.append(_unit(_get(c, "normal", w), dim, w, ".normal"))
         cm.append(_number(_get(c, "mu", w), w, ".mu", nonneg=True))
-    need = program_bytes(dim, m, len(fingers), len(contacts), int(h) if dim == 3 else 2)
+    need = program_bytes(dim, m, len(fingers), len(co), int(h) if dim == 3 else 2)
     if need > MAX_SCENE_BYTES:
         raise SceneError(
             "",
             f"too large to analyse: its {(m + 1) * (12 if dim == 3 else 6)} linear programs need "
             f"about {need / 2**30:.1f} GiB (limit {MAX_SCENE_BYTES / 2**30:.0f} GiB; m = {m} objects, "
-            f"{len(fingers)} fingers, {len(contacts)} object contacts)",
+            f"{len(fingers)} fingers, {len(co)} object contacts)",
         )
     _check_resolution(dim, pos, mass, iner, [("fingers", fp, "point"), ("object_contacts", cp, "point")])
     d = dim
@@ -375,7 +309,24 @@ def parse_scene(data: Any) -> Scene:
         contact_normals=np.array(cn, float).reshape(-1, d),
         contact_mu=np.array(cm, float).reshape(-1),
         friction_edges=int(h) if dim == 3 else 2,
-        radii=np.array(radii, float) if has_radius else None,
+        radii=np.array([x.radius for x in shapes]) if all(x is not None and x.kind == ROUND for x in shapes) else None,
+        shapes=tuple(shapes) if any(x is not None for x in shapes) else None,
+    )
+
+
+def _auto(data: dict, dim: int, shapes: list) -> tuple[list, list, list, list]:
+    """Object contacts from the shapes (``"object_contacts": "auto"``)."""
+    missing = [i for i, x in enumerate(shapes) if x is None]
+    if missing:
+        raise SceneError(f"objects[{missing[0]}].shape", 'automatic object contacts need every object\'s shape')
+    mu = _number(data.get("contact_mu", DEFAULT_CONTACT_MU), "contact_mu", nonneg=True)
+    rel = _number(data.get("contact_tolerance", DEFAULT_CONTACT_TOLERANCE), "contact_tolerance", positive=True)
+    found = auto_contacts(list(shapes), dim, rel * scene_size(shapes))
+    return (
+        [(a, b) for a, b, _, _ in found],
+        [p.tolist() for _, _, p, _ in found],
+        [n.tolist() for _, _, _, n in found],
+        [mu] * len(found),
     )
 
 
@@ -528,3 +479,35 @@ def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[
         for k in keys:
             out[merged].extend(exact[k])
     return {k: sorted(v) for k, v in out.items()}
+
+
+def unpack(batch: SceneBatch, template: Scene, b: int | None = None) -> Scene:
+    """The inverse of :func:`pack`: scene ``b`` of a (host) batch as a :class:`Scene`, padding dropped.
+    ``template`` (the scene the batch was made from) gives what the arrays do not hold: the objects'
+    shapes, moved with their mass centres."""
+    row = batch if b is None else jax.tree_util.tree_map(lambda x: np.asarray(x)[b], batch)
+    om, fm, cm = (np.asarray(x, bool) for x in (row.object_mask, row.finger_mask, row.contact_mask))
+    pos = np.asarray(row.positions, float)[om]
+    shapes = template.shapes
+    if shapes is not None:
+        shapes = tuple(
+            None if sh is None else sh.moved(pos[i] - template.positions[i]) if np.any(pos[i] != template.positions[i])
+            else sh
+            for i, sh in enumerate(shapes)
+        )  # fmt: skip
+    f = lambda x, mask: np.asarray(x)[mask]  # noqa: E731
+    return dataclasses.replace(
+        template,
+        positions=pos,
+        masses=f(row.masses, om),
+        inertias=f(row.inertias, om),
+        finger_objects=f(row.finger_objects, fm).astype(np.int32),
+        finger_points=f(row.finger_points, fm),
+        finger_normals=f(row.finger_normals, fm),
+        finger_mu=f(row.finger_mu, fm),
+        contact_objects=f(row.contact_objects, cm).astype(np.int32),
+        contact_points=f(row.contact_points, cm),
+        contact_normals=f(row.contact_normals, cm),
+        contact_mu=f(row.contact_mu, cm),
+        shapes=shapes,
+    )

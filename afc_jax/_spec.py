@@ -18,7 +18,9 @@ class SpecError(ValueError):
 
 
 SPEC_KEYS = ("scene", "axes", "samples", "seed", "name", "comment")
-AXIS_KEYS = ("name", "kind", "finger", "object", "direction", "values")
+AXIS_KEYS = ("name", "kind", "finger", "object", "direction", "values", "sites")
+MAX_TABLE_VALUES = 10_000  # values of an object_position axis on shaped objects (contacts made per value)
+DEFAULT_SITES = 256
 RANGE_KEYS = ("start", "stop", "num", "endpoint")
 MAX_AXIS_VALUES = 10**7  # values of one axis
 
@@ -57,27 +59,30 @@ def _axis_values(ax: dict, where: str) -> np.ndarray:
         num = _int(vals["num"], f"{where}.values.num", low=1)
         if num > MAX_AXIS_VALUES:
             raise SpecError(f"{where}.values.num: at most {MAX_AXIS_VALUES} values per axis, got {num}")
-        endpoint = vals.get("endpoint", ax["kind"] not in ("finger_angle", "finger_azimuth"))  # periodic: no endpoint
+        periodic = ("finger_angle", "finger_azimuth", "finger_perimeter")
+        endpoint = vals.get("endpoint", ax["kind"] not in periodic)  # periodic: no endpoint
         if not isinstance(endpoint, bool):
             raise SpecError(f"{where}.values.endpoint: must be true or false, got {endpoint!r}")
         return np.linspace(start, stop, num, endpoint=endpoint)
     raise SpecError(f"{where}.values: must be a non-empty list of numbers or {{start, stop, num}}, got {vals!r}")
 
 
-def load_spec(spec: dict):
-    """Validate a spec; returns (scene, radii, axes [(name, kind, index, values, direction)], samples, seed).
-    Every error is a :class:`SpecError` naming the field."""
+DIMS = {"finger_angle": 2, "finger_perimeter": 2, "finger_azimuth": 3, "finger_elevation": 3}
+
+
+def load_spec(spec: dict, base_dir=None):
+    """Validate a spec; returns (scene, geometry, axes [(name, kind, index, values, direction)], samples,
+    seed), ``geometry`` a :class:`afc_jax._placement.Geometry`. Every error is a :class:`SpecError` naming
+    the field. Mesh files are read relative to ``base_dir`` (the spec's folder)."""
     if not isinstance(spec, dict):
         raise SpecError(f"a sweep spec must be a JSON object, got {type(spec).__name__}")
     _check_keys(spec, SPEC_KEYS, "")
     try:
-        scene = parse_scene(spec["scene"])
+        scene = parse_scene(spec["scene"], base_dir)
     except KeyError:
         raise SpecError("scene: missing required field") from None
     except SceneError as e:
         raise SpecError(f"scene.{e}" if e.field else f"scene: {e}") from None
-    if scene.radii is None:
-        raise SpecError("scene.objects[*].radius: a sweep needs every object's radius to place fingers")
     axes_in = spec.get("axes")
     if not isinstance(axes_in, list) or not axes_in:
         raise SpecError(f"axes: must be a non-empty list of axes, got {axes_in!r}")
@@ -90,11 +95,7 @@ def load_spec(spec: dict):
         kind = ax.get("kind")
         if kind not in KINDS:
             raise SpecError(f"{where}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
-        if (kind == "finger_angle") != (scene.dim == 2) and kind in (
-            "finger_angle",
-            "finger_azimuth",
-            "finger_elevation",
-        ):
+        if DIMS.get(kind, scene.dim) != scene.dim:
             raise SpecError(f"{where}.kind: {kind} does not apply to a {scene.dim}D scene")
         index, direction = -1, ()
         if kind == "object_position":
@@ -120,6 +121,13 @@ def load_spec(spec: dict):
             raise SpecError(f"{where}.values: object indices must be integers 0..{scene.m - 1}")
         if kind == "mu" and np.any(vals < 0):
             raise SpecError(f"{where}.values: mu must be >= 0")
+        if kind == "finger_site":
+            sites = ax.get("sites", int(vals.max()) + 1 if np.all(vals >= 0) else 1)
+            _int(sites, f"{where}.sites", low=1)
+            if not np.all((vals == np.round(vals)) & (vals >= 0) & (vals < sites)):
+                raise SpecError(f"{where}.values: site numbers must be integers 0..{sites - 1}")
+        elif "sites" in ax:
+            raise SpecError(f"{where}.sites: applies only to finger_site axes")
         name = ax.get("name", f"{kind}{index}")
         if not isinstance(name, str) or not name:
             raise SpecError(f"{where}.name: must be a non-empty string, got {name!r}")
@@ -131,7 +139,102 @@ def load_spec(spec: dict):
     if samples is not None:
         samples = _int(samples, "samples", low=1)
     seed = _int(spec.get("seed", 0), "seed", low=0)
-    return scene, scene.radii, axes, samples, seed
+    raw = spec["scene"].get("scene", spec["scene"]) if isinstance(spec["scene"], dict) else {}
+    return scene, _geometry(scene, axes_in, axes, raw), axes, samples, seed
+
+
+def _geometry(scene, axes_in, axes, raw: dict):
+    """The surfaces the finger axes place on and, for a shaped object moved with automatic contacts, the
+    object contacts at each value of its axis."""
+    from ._placement import FINGER_KINDS, Geometry
+    from ._shapes import round_shape, surfaces
+
+    shapes = list(scene.shapes) if scene.shapes is not None else [None] * scene.m
+    for k, (_, kind, index, _, _) in enumerate(axes):
+        if kind not in FINGER_KINDS:
+            continue
+        need = range(scene.m) if kind == "finger_object" else [int(scene.finger_objects[index])]
+        for i in need:
+            if shapes[i] is None:
+                raise SpecError(
+                    f"scene.objects[{i}]: axes[{k}] ({kind}) places a finger on this object's surface: give it "
+                    'a "shape" or a "radius"'
+                )
+    sites = max([int(ax.get("sites", a[3].max() + 1)) for ax, a in zip(axes_in, axes) if a[1] == "finger_site"] or [1])
+    filled = [s if s is not None else round_shape(scene.dim, scene.positions[i], 0.0) for i, s in enumerate(shapes)]
+    surf = surfaces(filled, scene.dim, sites=sites)
+    d = scene.dim
+    table = dict(
+        table_values=np.zeros(1), table_objects=np.zeros((1, 0, 2), np.int32), table_points=np.zeros((1, 0, d)),
+        table_normals=np.zeros((1, 0, d)), table_mu=np.zeros((1, 0)), table_mask=np.zeros((1, 0), bool),
+    )  # fmt: skip
+    moving = [k for k, a in enumerate(axes) if a[1] == "object_position"]
+    shaped = [k for k in moving if _touches_shaped(scene, shapes, axes[k][2])]
+    if shaped and raw.get("object_contacts") != "auto":
+        k = shaped[0]
+        raise SpecError(
+            f'axes[{k}]: moving a box, polygon, cylinder or mesh needs "object_contacts": "auto" in the scene, '
+            "so that the object contacts follow the surfaces"
+        )
+    if shaped:
+        if len(moving) > 1:
+            raise SpecError(f"axes[{moving[1]}]: one object_position axis at most when objects with shapes move")
+        table = _contact_table(scene, shapes, axes, moving[0], raw)
+    return Geometry(surfaces=surf, table_axis=moving[0] if shaped else -1, **table)
+
+
+def _touches_shaped(scene, shapes, i: int) -> bool:
+    """Whether object i or an object in contact with it is anything but a disc or sphere."""
+    from ._shapes import ROUND
+
+    pairs = [(int(a), int(b)) for a, b in scene.contact_objects]
+    near = {i} | {b for a, b in pairs if a == i} | {a for a, b in pairs if b == i}
+    return any(shapes[j] is not None and shapes[j].kind != ROUND for j in near)
+
+
+def _contact_table(scene, shapes, axes, k: int, raw: dict) -> dict:
+    """Automatic object contacts at every value of ``axes[k]`` (an object_position axis), padded."""
+    import warnings
+
+    from ._auto_contacts import auto_contacts, scene_size
+    from ._scene import DEFAULT_CONTACT_MU, DEFAULT_CONTACT_TOLERANCE
+
+    name, _, i, vals, direction = axes[k]
+    if len(vals) > MAX_TABLE_VALUES:
+        raise SpecError(f"axes[{k}].values: at most {MAX_TABLE_VALUES} values when a shaped object moves")
+    tol = float(raw.get("contact_tolerance", DEFAULT_CONTACT_TOLERANCE)) * scene_size(shapes)
+    base_pairs = {tuple(int(x) for x in p) for p in scene.contact_objects}
+    rows, lost = [], []
+    for j, v in enumerate(vals):
+        moved = list(shapes)
+        moved[i] = shapes[i].moved(v * np.asarray(direction))
+        try:
+            found = auto_contacts(moved, scene.dim, tol)
+        except SceneError as e:
+            raise SpecError(f"axes[{k}].values[{j}] = {v:g}: {e.message}") from None
+        pairs = {(a, b) for a, b, _, _ in found}
+        if base_pairs - pairs:
+            lost.append((v, sorted(base_pairs - pairs)))
+        rows.append(found)
+    if lost:
+        warnings.warn(
+            f"axes[{k}] ({name}): object {i} separates from its neighbours at {len(lost)} of {len(vals)} values "
+            f"(first at {lost[0][0]:g}: pairs {lost[0][1]} no longer touch); those contacts are dropped there",
+            stacklevel=3,
+        )
+    C = max(1, max(len(r) for r in rows))
+    V, d = len(vals), scene.dim
+    objs = np.zeros((V, C, 2), np.int32)
+    objs[..., 1] = min(1, scene.m - 1)
+    pts, nrm = np.zeros((V, C, d)), np.zeros((V, C, d))
+    nrm[..., 0] = 1
+    mask = np.zeros((V, C), bool)
+    for j, found in enumerate(rows):
+        for c, (a, b, p, n) in enumerate(found):
+            objs[j, c], pts[j, c], nrm[j, c], mask[j, c] = (a, b), p, n, True
+    mu = np.full((V, C), float(raw.get("contact_mu", DEFAULT_CONTACT_MU)))
+    return dict(table_values=np.asarray(vals, float), table_objects=objs, table_points=pts, table_normals=nrm,
+                table_mu=mu, table_mask=mask)  # fmt: skip
 
 
 def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:

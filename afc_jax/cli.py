@@ -83,7 +83,10 @@ def cmd_check(args) -> int:
 def cmd_sweep(args) -> int:
     import json as _json
 
+    from pathlib import Path
+
     from ._store import StoreBusy
+    from .io import absolute_files
     from .plot import draw_scene
     from .sweep import SpecError, check_size, count_placements, load_spec, run_sweep
 
@@ -99,6 +102,7 @@ def cmd_sweep(args) -> int:
     try:
         with open(args.spec, "rb") as fh:
             spec = _json.loads(fh.read().decode("utf-8-sig"))
+        spec = absolute_files(spec, Path(args.spec).parent)
         scene, _, axes, samples, _ = load_spec(spec)
         check_size(scene, count_placements(axes, samples), args.yes)
     except (OSError, ValueError) as e:
@@ -172,6 +176,7 @@ def cmd_optimise(args) -> int:
     from pathlib import Path
 
     from ._scene import SceneError
+    from .io import absolute_files
     from .optimise import optimise
     from .plot import convergence, draw_scene
 
@@ -192,6 +197,7 @@ def cmd_optimise(args) -> int:
         scene = _json.loads(Path(args.scene).read_bytes().decode("utf-8-sig"))
         if not isinstance(scene, dict):
             raise ValueError("expected one scene (a JSON object)")
+        scene = absolute_files(scene, Path(args.scene).parent)
     except (OSError, ValueError) as e:
         print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
         return 2

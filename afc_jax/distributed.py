@@ -52,7 +52,7 @@ def device_batch() -> int:
 @functools.cache
 def _sharded_solver(devs: tuple, axes, careful: bool):
     """The chunk solver as one ``jax.shard_map`` over a one-axis mesh of ``devs``: placements split along
-    the mesh axis, the scene and radii replicated, no communication."""
+    the mesh axis, the scene and its geometry replicated, no communication."""
     from jax.sharding import Mesh, PartitionSpec
 
     mesh = Mesh(np.array(devs), ("devices",))
@@ -68,7 +68,7 @@ def _sharded_solver(devs: tuple, axes, careful: bool):
 
 
 def solve_sharded(
-    base, radii, values, axes, careful=False, devices: int | None = None, per_device: int | None = None
+    base, geo, values, axes, careful=False, devices: int | None = None, per_device: int | None = None
 ) -> dict:
     """``_solve_chunk`` with the chunk's placements sharded over ``devices`` local devices (default all)
     with ``jax.sharding``: the chunk is cut into pieces of ``per_device`` placements per device (default
@@ -91,7 +91,7 @@ def solve_sharded(
     padded = np.concatenate([values, np.repeat(values[:1], pieces * piece - P, axis=0)], axis=0)
     rep = NamedSharding(mesh, PartitionSpec())
     split = NamedSharding(mesh, PartitionSpec("devices"))
-    b, r = jax.device_put((base, radii), rep)
+    b, r = jax.device_put((base, geo), rep)
     outs = []
     for k in range(pieces):
         v = jax.device_put(padded[k * piece : (k + 1) * piece], split)

@@ -32,6 +32,25 @@ class Record:
     raw: object = None
 
 
+def absolute_files(scene, base_dir: str | Path):
+    """A copy of a scene dict (or a spec holding one under "scene") whose mesh ``file`` paths, relative to
+    ``base_dir`` (the folder of the file that names them), are made absolute; anything else unchanged."""
+    if not isinstance(scene, dict):
+        return scene
+    if "scene" in scene and "objects" not in scene:
+        return {**scene, "scene": absolute_files(scene["scene"], base_dir)}
+    objects = scene.get("objects")
+    if not isinstance(objects, list):
+        return scene
+    out = []
+    for o in objects:
+        shape = o.get("shape") if isinstance(o, dict) else None
+        if isinstance(shape, dict) and isinstance(shape.get("file"), str) and not Path(shape["file"]).is_absolute():
+            o = {**o, "shape": {**shape, "file": str((Path(base_dir) / shape["file"]).resolve())}}
+        out.append(o)
+    return {**scene, "objects": out}
+
+
 def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, lineno: int = 1) -> Record:
     try:
         if obj is None:
@@ -46,7 +65,8 @@ def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, li
         except ValueError as e:
             return Record(file, index, error=f"scene {index}: malformed JSON: {e}")
     try:
-        return Record(file, index, scene=parse_scene(obj), raw=obj if keep_raw else None)
+        base = Path(file).parent if file != "<stdin>" else None
+        return Record(file, index, scene=parse_scene(obj, base), raw=obj if keep_raw else None)
     except SceneError as e:
         return Record(file, index, error=f"scene {index}: {e}", raw=obj if keep_raw else None)
 

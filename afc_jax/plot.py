@@ -13,6 +13,8 @@ UNITS = {
     "finger_angle": "deg",
     "finger_azimuth": "deg",
     "finger_elevation": "deg",
+    "finger_perimeter": "fraction of the perimeter",
+    "finger_site": "surface sample",
     "object_position": "length",
     "finger_object": "object index",
     "mu": "",
@@ -147,44 +149,88 @@ def convergence(result: dict, out_png: str | Path) -> None:
     fig.savefig(out_png, dpi=110)
 
 
-def draw_scene(scene: dict, out_png: str | Path, *, title: str = "") -> None:
-    """Draw a scene in the scene format: objects (discs; spheres seen from +z), contact points, the
-    friction-cone edges of every contact (2D exact edges; 3D: the cone's outline in the xy-plane) and the
-    fingers as arrows along their normals."""
+def draw_scene(scene, out_png: str | Path, *, title: str = "") -> None:
+    """Draw a scene (a dict in the scene format or a :class:`~afc_jax.Scene`): the objects' shapes (2D in
+    the plane, 3D in perspective), contact points, the friction-cone edges of every contact and the fingers
+    as arrows along their normals."""
     from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
-    from matplotlib.patches import Circle
 
+    from ._scene import parse_scene
+
+    sc = parse_scene(scene)
     fig = Figure(figsize=(6, 4.5))
-    ax = fig.subplots()
-    for i, o in enumerate(scene["objects"]):
-        x, y = o["position"][:2]
-        r = o.get("radius", 0.5)
-        ax.add_patch(Circle((x, y), r, fill=False, lw=1.5, color="0.3"))
+    if sc.dim == 3:
+        _draw_3d(fig, sc)
+    else:
+        _draw_2d(fig.subplots(), sc)
+    fig.axes[0].set_title(title or "scene: objects, contacts (blue), fingers (red) and friction cones")
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+
+
+def _object_size(sc) -> float:
+    sizes = [s.size for s in sc.shapes if s is not None] if sc.shapes is not None else []
+    return max(sizes) if sizes else 0.5
+
+
+def _draw_2d(ax, sc) -> None:
+    from matplotlib.patches import Circle, Polygon
+
+    for i in range(sc.m):
+        shape = sc.shapes[i] if sc.shapes is not None else None
+        x, y = sc.positions[i]
+        if shape is None:
+            ax.plot(x, y, "s", color="0.3", ms=6)
+        elif shape.vertices is None:
+            ax.add_patch(Circle(shape.centre, shape.radius, fill=False, lw=1.5, color="0.3"))
+        else:
+            ax.add_patch(Polygon(shape.vertices, closed=True, fill=False, lw=1.5, color="0.3"))
         ax.annotate(str(i), (x, y), ha="center", va="center", color="0.3")
-    size = max(o.get("radius", 0.5) for o in scene["objects"])
+    size = _object_size(sc)
 
     def cone(p, n, mu, color):
-        n = np.asarray(n[:2], float)
-        if np.linalg.norm(n) < 1e-12:
-            return
-        n = n / np.linalg.norm(n)
         t = np.array([-n[1], n[0]])
         for s in (1.0, -1.0):
             e = (n + s * mu * t) / np.hypot(1.0, mu)
             ax.plot([p[0], p[0] - 0.45 * size * e[0]], [p[1], p[1] - 0.45 * size * e[1]], color=color, lw=0.8)
 
-    for c in scene.get("object_contacts", []):
-        p = c["point"][:2]
+    for p, n, mu in zip(sc.contact_points, sc.contact_normals, sc.contact_mu):
         ax.plot(*p, "o", color="tab:blue", ms=4)
-        cone(p, [-v for v in c["normal"]], c["mu"], "tab:blue")  # drawn outside object i, like a finger's
-    for j, f in enumerate(scene.get("fingers", [])):
-        p, n = np.asarray(f["point"][:2], float), np.asarray(f["normal"][:2], float)
+        cone(p, -n, mu, "tab:blue")  # drawn outside object i, like a finger's
+    for j, (p, n, mu) in enumerate(zip(sc.finger_points, sc.finger_normals, sc.finger_mu)):
         ax.annotate("", xy=p, xytext=p - 0.6 * size * n, arrowprops=dict(arrowstyle="->", color="tab:red", lw=1.5))
-        cone(p, f["normal"], f["mu"], "tab:red")
+        cone(p, n, mu, "tab:red")
         ax.annotate(f"f{j}", p - 0.7 * size * n, color="tab:red", ha="center", va="center", fontsize=8)
     ax.set_aspect("equal")
     ax.autoscale_view()
     ax.margins(0.15)
-    ax.set_title(title or "scene: objects, contacts (blue), fingers (red) and friction cones")
-    fig.tight_layout()
-    fig.savefig(out_png, dpi=110)
+
+
+def _draw_3d(fig, sc) -> None:
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    ax = fig.add_subplot(projection="3d")
+    pts = [sc.positions, sc.finger_points, sc.contact_points]
+    for i in range(sc.m):
+        shape = sc.shapes[i] if sc.shapes is not None else None
+        if shape is None:
+            ax.scatter(*sc.positions[i], color="0.3", marker="s")
+            continue
+        tri = shape.triangles(24)
+        ax.add_collection3d(Poly3DCollection(tri, facecolor=(0.6, 0.6, 0.65, 0.25), edgecolor=(0.3, 0.3, 0.3, 0.15),
+                                             lw=0.3))  # fmt: skip
+        pts.append(tri.reshape(-1, 3))
+        ax.text(*sc.positions[i], str(i), color="0.2")
+    size = _object_size(sc)
+    if sc.r:
+        ax.scatter(*sc.contact_points.T, color="tab:blue", s=8)
+    for j, (p, n) in enumerate(zip(sc.finger_points, sc.finger_normals)):
+        ax.quiver(*(p - 0.7 * size * n), *(0.7 * size * n), color="tab:red", lw=1.5)
+        ax.text(*(p - 0.8 * size * n), f"f{j}", color="tab:red", fontsize=8)
+    allp = np.concatenate([np.reshape(x, (-1, 3)) for x in pts if len(x)])
+    lo, hi = allp.min(0), allp.max(0)
+    c, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-12) * 1.15
+    ax.set_xlim(c[0] - half, c[0] + half)
+    ax.set_ylim(c[1] - half, c[1] + half)
+    ax.set_zlim(c[2] - half, c[2] + half)
+    ax.set_box_aspect((1, 1, 1))

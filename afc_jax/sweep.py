@@ -32,7 +32,8 @@ import numpy as np
 
 from ._chunks import RESULTS, _compute_chunk, recompute_chunk, write_samples
 from ._config import float64
-from ._scene import Scene, pack
+from ._placement import base_batch
+from ._scene import Scene
 from ._spec import (
     LIMIT_DISK_BYTES,
     LIMIT_PLACEMENTS,
@@ -88,7 +89,7 @@ def run_sweep(
         raise SpecError(f"memory_mb: must be a positive number, got {memory_mb!r}")
     if type(samples_out) is not int or samples_out < 0:
         raise SpecError(f"samples_out: must be an integer >= 0, got {samples_out!r}")
-    scene, radii, axes, samples, seed = load_spec(spec)
+    scene, geo, axes, samples, seed = load_spec(spec)
     pl = Placements(axes, samples, seed)
     P = len(pl)
     check_size(scene, P, confirm)
@@ -99,13 +100,13 @@ def run_sweep(
         except StoreConflict as e:
             raise SpecError(str(e)) from None
         store.write_stamp(spec, size)
-        return _run(store, spec, scene, radii, axes, pl, size, samples_out, progress, scheduler)
+        return _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler)
 
 
-def _run(store, spec, scene, radii, axes, pl, size, samples_out, progress, scheduler) -> dict:
+def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler) -> dict:
     out = store.out
     shape, P = pl.shape, len(pl)
-    base = jax.tree_util.tree_map(lambda x: x[0], pack([scene]))
+    base = base_batch(scene, geo)
     static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
     ranges = [(k, start, min(start + size, P)) for k, start in enumerate(range(0, P, size))]
     t0 = time.perf_counter()
@@ -133,7 +134,7 @@ def _run(store, spec, scene, radii, axes, pl, size, samples_out, progress, sched
             if progress and scheduler is None:
                 progress(stop - start)
             continue
-        res = _compute_chunk(base, radii, static_axes, pl, start, size)
+        res = _compute_chunk(base, geo, static_axes, pl, start, size)
         store.write_chunk(k, start, stop, res)  # a chunk file exists only when complete
         parts[k] = res
         computed += stop - start
@@ -146,7 +147,7 @@ def _run(store, spec, scene, radii, axes, pl, size, samples_out, progress, sched
     arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
     atomic_savez(out / "sweep.npz", compressed=True, **arrays)
     if samples_out:
-        write_samples(out, scene, base, radii, static_axes, pl, shape, arrays, samples_out)
+        write_samples(out, scene, base, geo, static_axes, pl, shape, arrays, samples_out)
     summary = {
         "spec": spec,
         "placements": P,

@@ -1,0 +1,212 @@
+"""``"object_contacts": "auto"``: object-object contacts from the shapes (host side).
+
+Objects whose surfaces are within ``tolerance`` of each other touch. A contact patch becomes point contacts
+at its corners: two points for a shared 2D edge, the corners MuJoCo's collision reports for 3D faces (the
+overlap polygon's vertices for box faces, four rim points for a cylinder standing on a face), one point
+for curved contacts. 2D uses shapely, 3D MuJoCo's collision (meshes by their convex hulls); both come
+with ``pip install 'afc-jax[shapes]'``. Overlaps deeper than the tolerance are errors.
+
+Each contact is ``(a, b, point, normal)`` with a < b and the normal pointing into object a.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._shapes import ROUND, Shape
+from ._validate import SceneError
+
+FIELD = "object_contacts"
+
+
+def scene_size(shapes) -> float:
+    """Diagonal of the box around every shape."""
+    pts = []
+    for s in shapes:
+        if s.vertices is not None:
+            pts.append(s.vertices)
+        pts.append(np.stack([s.centre - s.radius - s.half_height, s.centre + s.radius + s.half_height]))
+    pts = np.concatenate(pts)
+    return float(np.linalg.norm(pts.max(0) - pts.min(0)))
+
+
+def auto_contacts(shapes: list[Shape], dim: int, tolerance: float) -> list[tuple]:
+    """Contacts of every touching pair (see the module's docstring); ``tolerance`` is a length."""
+    return _contacts_2d(shapes, tolerance) if dim == 2 else _contacts_3d(shapes, tolerance)
+
+
+def _overlap(a: int, b: int, depth: float) -> SceneError:
+    return SceneError(
+        FIELD,
+        f"objects {a} and {b} overlap (by about {depth:.3g}): with automatic contacts the shapes must touch "
+        "without penetrating; move them apart or raise contact_tolerance",
+    )
+
+
+# -------------------------------------------------------------------------------------------- 2D
+
+
+def _contacts_2d(shapes, tol) -> list[tuple]:
+    try:
+        import shapely
+        from shapely.geometry import Point, Polygon
+    except ImportError:
+        raise SceneError(FIELD, "automatic contacts in 2D need shapely: pip install 'afc-jax[shapes]'") from None
+    geoms = [None if s.kind == ROUND else Polygon(s.vertices) for s in shapes]
+    out = []
+    for a in range(len(shapes)):
+        for b in range(a + 1, len(shapes)):
+            A, B = shapes[a], shapes[b]
+            if A.kind == ROUND and B.kind == ROUND:
+                v = B.centre - A.centre
+                gap = float(np.linalg.norm(v)) - A.radius - B.radius
+                if gap < -tol:
+                    raise _overlap(a, b, -gap)
+                if gap <= tol:
+                    u = v / np.linalg.norm(v)
+                    out.append((a, b, A.centre + (A.radius + gap / 2) * u, -u))
+                continue
+            if A.kind == ROUND or B.kind == ROUND:
+                disc, poly, P = (A, B, geoms[b]) if A.kind == ROUND else (B, A, geoms[a])
+                c = Point(disc.centre)
+                inside = P.contains(c)
+                gap = (-1 if inside else 1) * P.exterior.distance(c) - disc.radius
+                if gap < -tol:
+                    raise _overlap(a, b, -gap)
+                if gap <= tol:
+                    q = np.array(shapely.ops.nearest_points(P.exterior, c)[0].coords[0])
+                    towards_disc = (disc.centre - q) / np.linalg.norm(disc.centre - q)
+                    out.append((a, b, q, towards_disc if A is disc else -towards_disc))
+                continue
+            PA, PB = geoms[a], geoms[b]
+            if PA.distance(PB) > tol:
+                continue
+            depth = PA.intersection(PB).area / max(PA.length, PB.length)
+            if depth > tol:
+                raise _overlap(a, b, depth)
+            near_b = PB.exterior.intersection(PA.buffer(tol))
+            near_a = PA.exterior.intersection(PB.buffer(tol))
+            pts = np.array([xy for g in (near_a, near_b) for xy in _coords(g)])
+            q = pts.mean(0)
+            n = _edge_normal(A, q, tol)
+            if n is not None:
+                n = -n
+            else:
+                n = _edge_normal(B, q, tol)
+            if n is None:
+                raise SceneError(
+                    FIELD,
+                    f"objects {a} and {b} touch corner to corner, where the contact normal is undefined: "
+                    "list the object contacts by hand",
+                )
+            t = np.array([-n[1], n[0]])
+            lo = max(min(_coords(g) @ t) for g in (near_a, near_b))
+            hi = min(max(_coords(g) @ t) for g in (near_a, near_b))
+            base = q - (q @ t) * t
+            ends = [lo, hi] if hi - lo > 2 * tol else [(lo + hi) / 2]
+            out.extend((a, b, base + s * t, n) for s in ends)
+    return out
+
+
+def _coords(g) -> np.ndarray:
+    """All vertex coordinates of a shapely geometry (any type) as (k, 2)."""
+    import shapely
+
+    return np.asarray(shapely.get_coordinates(g), float).reshape(-1, 2)
+
+
+def _edge_normal(s: Shape, q, tol) -> np.ndarray | None:
+    """Outward unit normal of the polygon's edge that passes within ``tol`` of ``q`` away from its ends."""
+    v = s.vertices
+    for k in range(len(v)):
+        p0, p1 = v[k], v[(k + 1) % len(v)]
+        e = p1 - p0
+        L = float(np.linalg.norm(e))
+        along = float((q - p0) @ e) / L
+        off = abs(float(np.cross(e, q - p0))) / L
+        if off <= tol and tol < along < L - tol:
+            return np.array([e[1], -e[0]]) / L
+    return None
+
+
+# -------------------------------------------------------------------------------------------- 3D
+
+
+def _mjcf(shapes, tol) -> str:
+    assets, bodies = [], []
+    for i, s in enumerate(shapes):
+        common = f'margin="{2 * tol!r}"'
+        if s.type == "box":
+            half = 0.5 * np.asarray(s.spec["size"], float)
+            q = _quat_of(np.asarray(s.spec["rotation"], float))
+            geom = f'<geom type="box" size="{_fmt(half)}" quat="{_fmt(q)}" {common}/>'
+            pos = s.centre
+        elif s.type == "sphere":
+            geom = f'<geom type="sphere" size="{s.radius!r}" {common}/>'
+            pos = s.centre
+        elif s.type == "cylinder":
+            q = _quat_z_to(s.axis)
+            geom = f'<geom type="cylinder" size="{s.radius!r} {s.half_height!r}" quat="{_fmt(q)}" {common}/>'
+            pos = s.centre
+        else:
+            verts = s.vertices - s.centre
+            faces = s.faces
+            assets.append(f'<mesh name="m{i}" vertex="{_fmt(verts.ravel())}" face="{_fmt(faces.ravel())}"/>')
+            geom = f'<geom type="mesh" mesh="m{i}" {common}/>'
+            pos = s.centre
+        bodies.append(f'<body pos="{_fmt(pos)}"><freejoint/>{geom}</body>')
+    return (
+        '<mujoco><option><flag multiccd="enable" gravity="disable"/></option>'
+        f"<asset>{''.join(assets)}</asset><worldbody>{''.join(bodies)}</worldbody></mujoco>"
+    )
+
+
+def _fmt(x) -> str:
+    return " ".join(repr(float(v)) if not isinstance(v, (int, np.integer)) else str(int(v)) for v in np.ravel(x))
+
+
+def _quat_of(R) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix."""
+    import mujoco
+
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, float).ravel())
+    return q
+
+
+def _quat_z_to(a) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) turning +z onto the unit vector ``a``."""
+    z = np.array([0.0, 0.0, 1.0])
+    c = float(z @ a)
+    if c < -1 + 1e-12:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    axis = np.cross(z, a)
+    q = np.array([1 + c, *axis])
+    return q / np.linalg.norm(q)
+
+
+def _contacts_3d(shapes, tol) -> list[tuple]:
+    try:
+        import mujoco
+    except ImportError:
+        raise SceneError(FIELD, "automatic contacts in 3D need mujoco: pip install 'afc-jax[shapes]'") from None
+    try:
+        model = mujoco.MjModel.from_xml_string(_mjcf(shapes, tol))
+    except ValueError as e:
+        raise SceneError(FIELD, f"MuJoCo could not build the shapes' collision model: {e}") from None
+    model.opt.ccd_tolerance = min(model.opt.ccd_tolerance, 1e-3 * tol)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    out = []
+    for c in data.contact[: data.ncon]:
+        g1, g2 = int(c.geom[0]), int(c.geom[1])
+        if c.dist < -tol:
+            raise _overlap(min(g1, g2), max(g1, g2), -float(c.dist))
+        if c.dist > tol:
+            continue
+        n12 = np.array(c.frame[:3], float)  # from geom 1 towards geom 2
+        a, b, n = (g1, g2, -n12) if g1 < g2 else (g2, g1, n12)
+        p = np.array(c.pos, float)
+        if not any(x[0] == a and x[1] == b and np.linalg.norm(x[2] - p) <= tol for x in out):
+            out.append((a, b, p, n / np.linalg.norm(n)))
+    return out
