@@ -123,7 +123,7 @@ def _edge_normal(s: Shape, q, tol) -> np.ndarray | None:
         e = p1 - p0
         L = float(np.linalg.norm(e))
         along = float((q - p0) @ e) / L
-        off = abs(float(np.cross(e, q - p0))) / L
+        off = abs(float(e[0] * (q - p0)[1] - e[1] * (q - p0)[0])) / L
         if off <= tol and tol < along < L - tol:
             return np.array([e[1], -e[0]]) / L
     return None
@@ -197,7 +197,7 @@ def _contacts_3d(shapes, tol) -> list[tuple]:
     model.opt.ccd_tolerance = min(model.opt.ccd_tolerance, 1e-3 * tol)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    out = []
+    pairs: dict[tuple[int, int], list] = {}
     for c in data.contact[: data.ncon]:
         g1, g2 = int(c.geom[0]), int(c.geom[1])
         if c.dist < -tol:
@@ -206,7 +206,51 @@ def _contacts_3d(shapes, tol) -> list[tuple]:
             continue
         n12 = np.array(c.frame[:3], float)  # from geom 1 towards geom 2
         a, b, n = (g1, g2, -n12) if g1 < g2 else (g2, g1, n12)
-        p = np.array(c.pos, float)
-        if not any(x[0] == a and x[1] == b and np.linalg.norm(x[2] - p) <= tol for x in out):
-            out.append((a, b, p, n / np.linalg.norm(n)))
+        pairs.setdefault((a, b), []).append((np.array(c.pos, float), n / np.linalg.norm(n)))
+    out = []
+    for (a, b), found in pairs.items():
+        n = np.mean([x[1] for x in found], axis=0)
+        n /= np.linalg.norm(n)
+        pts = _patch(shapes[a], shapes[b], np.array([x[0] for x in found]), n, tol) if len(found) > 1 else None
+        if pts is None:
+            pts, normals = [x[0] for x in found], [x[1] for x in found]
+        else:
+            normals = [n] * len(pts)
+        for p, nn in zip(pts, normals):
+            if not any(x[0] == a and x[1] == b and np.linalg.norm(x[2] - p) <= tol for x in out):
+                out.append((a, b, np.asarray(p, float), nn))
     return out
+
+
+def _patch(A: Shape, B: Shape, pts: np.ndarray, n: np.ndarray, tol: float):
+    """The corners of a flat contact patch (a face or an edge on a face): the intersection, in the contact
+    plane, of the two objects' features within ``tol`` of that plane (polyhedra: their vertices there;
+    round and cylinder: MuJoCo's points). None where the patch is not flat or the intersection fails."""
+    from shapely.geometry import MultiPoint
+
+    from ._shapes import FACETS
+
+    c = pts.mean(0)
+    e1 = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    if np.any(np.abs((pts - c) @ n) > tol):
+        return None
+    hulls = []
+    for X in (A, B):
+        if X.kind == FACETS:
+            near = X.vertices[np.abs((X.vertices - c) @ n) <= tol]
+            if not len(near):
+                return None
+        else:
+            near = pts
+        hulls.append(MultiPoint([tuple(x) for x in np.stack([(near - c) @ e1, (near - c) @ e2], 1)]).convex_hull)
+    inter = hulls[0].intersection(hulls[1])
+    if inter.is_empty:
+        return None
+    xy = _coords(inter.convex_hull.exterior if inter.geom_type == "Polygon" else inter)
+    keep = []
+    for x in xy:
+        if all(np.linalg.norm(x - k) > tol for k in keep):
+            keep.append(x)
+    return [c + x * e1 + y * e2 for x, y in keep]

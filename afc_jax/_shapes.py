@@ -236,6 +236,8 @@ def _polygon_props(v: np.ndarray) -> tuple[float, np.ndarray, float]:
     xn, yn = np.roll(x, -1), np.roll(y, -1)
     cr = x * yn - xn * y
     area = cr.sum() / 2
+    if area == 0:
+        return 0.0, v.mean(0), 0.0
     c = np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * area)
     w = v - c
     x, y = w[:, 0], w[:, 1]

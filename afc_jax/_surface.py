@@ -50,10 +50,14 @@ def _cross2(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
+def _sqrt(x, xp):
+    """sqrt with a finite derivative everywhere (unselected branches of ``where`` must not give nan)."""
+    return xp.sqrt(xp.maximum(x, xp.finfo(xp.result_type(x)).tiny))
+
+
 def _far_root(b, c, xp):
-    """Largest root of t^2 + 2 b t + c = 0 (nan-free: 0 where there is none)."""
-    disc = b * b - c
-    return -b + xp.sqrt(xp.maximum(disc, 0.0))
+    """Largest root of t^2 + 2 b t + c = 0 (nan-free where there is none)."""
+    return -b + _sqrt(b * b - c, xp)
 
 
 def ray_round(centre, radius, o, u, xp=jnp):
@@ -73,7 +77,7 @@ def ray_facets(facets, mask, o, u, xp=jnp):
         a, b = facets[..., 0, :], facets[..., 1, :]
         e = b - a
         den = _cross2(u, e)
-        ok = xp.abs(den) > _EPS * xp.sqrt(_dot(e, e, xp))
+        ok = xp.abs(den) > _EPS * _sqrt(_dot(e, e, xp), xp)
         den = xp.where(ok, den, 1.0)
         t = _cross2(a - o, e) / den
         s = _cross2(a - o, u) / den
@@ -84,7 +88,7 @@ def ray_facets(facets, mask, o, u, xp=jnp):
         e1, e2 = b - a, c - a
         pv = xp.cross(u, e2)
         det = _dot(e1, pv, xp)
-        scale = xp.sqrt(_dot(e1, e1, xp) * _dot(e2, e2, xp))
+        scale = _sqrt(_dot(e1, e1, xp) * _dot(e2, e2, xp), xp)
         ok = xp.abs(det) > 1e-12 * scale
         inv = 1.0 / xp.where(ok, det, 1.0)
         tv = o - a
@@ -95,7 +99,7 @@ def ray_facets(facets, mask, o, u, xp=jnp):
         hit = ok & (bu >= -1e-12) & (bv >= -1e-12) & (bu + bv <= 1 + 1e-12)
         inward = -xp.cross(e1, e2)
     hit = hit & mask & (t > 0)
-    inward = inward / xp.maximum(xp.sqrt(_dot(inward, inward, xp)), _EPS)[..., None]
+    inward = inward / xp.maximum(_sqrt(_dot(inward, inward, xp), xp), _EPS)[..., None]
     return xp.where(hit, t, xp.inf), inward
 
 
@@ -159,12 +163,12 @@ def depth(surf: Surfaces, obj, p, xp=jnp):
     """How far the point ``p`` lies inside object ``obj`` (> 0 inside, < 0 outside; for facets the convex
     hull's half-planes are used, exact for convex shapes)."""
     w = p - surf.centre[obj]
-    d_round = surf.radius[obj] - xp.sqrt(_dot(w, w, xp) + 1e-300)
+    d_round = surf.radius[obj] - _sqrt(_dot(w, w, xp), xp)
     planes = surf.planes[obj]
     slack = planes[:, -1] - _dot(planes[:, :-1], p, xp)
     d_fac = xp.min(xp.where(surf.plane_mask[obj], slack, xp.inf))
     wa = _dot(w, surf.axis[obj], xp)
     wp = w - wa * surf.axis[obj]
-    d_cyl = xp.minimum(surf.radius[obj] - xp.sqrt(_dot(wp, wp, xp) + 1e-300), surf.half_height[obj] - xp.abs(wa))
+    d_cyl = xp.minimum(surf.radius[obj] - _sqrt(_dot(wp, wp, xp), xp), surf.half_height[obj] - xp.abs(wa))
     kind = surf.kind[obj]
     return xp.where(kind == ROUND, d_round, xp.where(kind == FACETS, d_fac, d_cyl))

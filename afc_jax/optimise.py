@@ -1,5 +1,6 @@
-"""Grasp search: finger placements on the objects' rims (discs) or surfaces (spheres) that maximise the
-AFC quality of one kind, from many random starts in one jitted computation (``afc-jax optimise``).
+"""Grasp search: finger placements on the objects' surfaces (discs, spheres, boxes, polygons, cylinders,
+meshes) that maximise the AFC quality of one kind, from many random starts in one jitted computation
+(``afc-jax optimise``).
 
 Each start takes one assignment of fingers to objects (the distinct assignments in turn, see
 ``assignments``; kept fixed) and start directions of the fingers from their objects' centres: random, or
@@ -14,12 +15,17 @@ geometrically (``tau0`` -> ``tau1``, ``soft0`` -> ``soft1``). Half the starts ex
 the other half refine (steps 5x smaller, tau 30x and softness 5x smaller), which keeps narrow AFC regions
 (such as the +-1 degree one of four discs in a line held by two end fingers) from being stepped over.
 After the last step every start's placement is checked exactly (``analyse_batch``, with the careful
-re-run): a start succeeds when the chosen kind holds exactly and no finger is inside another object (at a
-distance below ``(1 + clearance) r`` from its centre). The best success (largest exact Q) is reported.
+re-run): a start succeeds when the chosen kind holds exactly and no finger is inside another object or
+within ``clearance`` times that object's size of its surface (size: the radius of the disc or sphere of the
+same area or volume). The best success (largest exact Q) is reported.
+
+A finger at direction u from its object's mass centre sits where that ray leaves the object's surface,
+with the surface's inward normal (``afc_jax._surface.ray_exit``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import time
@@ -32,26 +38,29 @@ import optax
 from ._afc import analyse_batch_impl
 from ._config import float64
 from ._quality import quality
-from ._scene import Scene, SceneBatch, SceneError, pack, parse_scene
+from ._scene import Scene, SceneBatch, SceneError, pack, parse_scene, unpack
+from ._shapes import surfaces
+from ._surface import Surfaces, depth, ray_exit
 
 
 def _template(scene: dict, fingers: int, mu: float | None):
     """The scene with ``fingers`` placeholder fingers (its own fingers dropped); returns (Scene, mu used)."""
     s = dict(scene)
-    parse_scene({**s, "fingers": []})  # the objects and contacts first: their errors name their own fields
     if mu is not None and not (np.isfinite(mu) and mu >= 0):
         raise ValueError(f"mu must be a finite number >= 0, got {mu!r}")
     if mu is None:
         mus = [f["mu"] for f in scene.get("fingers", [])] or [c["mu"] for c in scene.get("object_contacts", [])]
         mu = float(np.mean(mus)) if mus else 1.0
-    d = int(scene.get("dim", 2))
-    o = scene["objects"][0]
-    p = list(np.asarray(o["position"], float) + float(o.get("radius", 1.0)) * np.eye(d)[0])
-    s["fingers"] = [{"object": 0, "point": p, "normal": list(-np.eye(d)[0]), "mu": mu} for _ in range(fingers)]
-    parsed = parse_scene(s)
-    if parsed.radii is None:
-        raise SceneError("objects[*].radius", "is needed to place fingers on the objects")
-    return parsed, mu
+    objects_only = parse_scene({**s, "fingers": []})
+    if objects_only.shapes is None or any(x is None for x in objects_only.shapes):
+        i = 0 if objects_only.shapes is None else [x is None for x in objects_only.shapes].index(True)
+        raise SceneError(f"objects[{i}]", 'needs a "shape" or a "radius" to place fingers on')
+    d = objects_only.dim
+    s["fingers"] = [{"object": 0, "direction": list(np.eye(d)[0]), "mu": mu} for _ in range(fingers)]
+    if s.get("object_contacts") == "auto":  # found once: the template keeps them
+        s["object_contacts"] = objects_only.to_json()["object_contacts"]
+        s.pop("contact_mu", None), s.pop("contact_tolerance", None)
+    return parse_scene(s), mu
 
 
 def assignments(m: int, fingers: int, starts: int, rng) -> np.ndarray:
@@ -85,54 +94,39 @@ def initial_directions(template, objs: np.ndarray, structured: float, rng) -> np
     return u / np.linalg.norm(u, axis=-1, keepdims=True)
 
 
-def place_fingers(base: SceneBatch, radii, objs, u_raw) -> SceneBatch:
-    """Unbatched ``base`` with finger f on object ``objs[f]`` at direction ``u_raw[f]`` (any length) from
-    its centre, normal pointing to the centre."""
+def place_fingers(base: SceneBatch, surf: Surfaces, objs, u_raw) -> SceneBatch:
+    """Unbatched ``base`` with finger f on object ``objs[f]`` where the ray from its mass centre along
+    ``u_raw[f]`` (any length) leaves its surface, normal the surface's inward normal there."""
     norm = jnp.linalg.norm(u_raw, axis=-1, keepdims=True)
     u = u_raw / jnp.maximum(norm, 1e-12)
-    points = base.positions[objs] + radii[objs][:, None] * u
-    return SceneBatch(
-        base.positions,
-        base.masses,
-        base.inertias,
-        base.object_mask,
-        objs,
-        points,
-        -u,
-        base.finger_mu,
-        base.finger_mask,
-        base.contact_objects,
-        base.contact_points,
-        base.contact_normals,
-        base.contact_mu,
-        base.contact_mask,
-        dim=base.dim,
-        friction_edges=base.friction_edges,
-    )
+    ray = jax.vmap(lambda o, uu: ray_exit(surf, o, base.positions[o], uu))
+    points, normals = ray(objs, u)
+    return dataclasses.replace(base, finger_objects=objs, finger_points=points, finger_normals=normals)
 
 
-def _penetration(base, radii, objs, points, clearance):
+def _penetration(base, surf: Surfaces, objs, points, clearance):
     """(F,) squared depth of each finger point inside any object other than its own (with clearance)."""
-    dist = jnp.linalg.norm(points[:, None, :] - base.positions[None, :, :], axis=-1)  # (F, M)
-    depth = jnp.maximum(radii[None, :] * (1.0 + clearance) - dist, 0.0)
-    other = (objs[:, None] != jnp.arange(radii.shape[0])[None, :]) & base.object_mask[None, :]
-    return jnp.sum(jnp.where(other, depth, 0.0) ** 2, axis=1)
+    M = surf.radius.shape[0]
+    inside = jax.vmap(lambda p: jax.vmap(lambda j: depth(surf, j, p))(jnp.arange(M)))(points)  # (F, M)
+    d = jnp.maximum(inside + clearance * surf.size[None, :], 0.0)
+    other = (objs[:, None] != jnp.arange(M)[None, :]) & base.object_mask[None, :]
+    return jnp.sum(jnp.where(other, d, 0.0) ** 2, axis=1)
 
 
 _penetrations = jax.vmap(_penetration, in_axes=(None, None, 0, 0, None))  # (B, F) over starts
 
 
 @functools.partial(jax.jit, static_argnames=("kind", "steps", "every"))
-def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, kind, steps, every):
+def _search(base, surf, objs, u0, taus, softs, lr, clearance, w_collision, *, kind, steps, every):
     """All starts at once: (final directions (B, F, d), smoothed Q per step (steps, B), snapshots).
     ``taus``, ``softs``: (steps, B) schedules; ``lr``: (B,) step sizes (per start)."""
     opt = optax.scale_by_adam()  # Adam directions; each start's step size lr[b] is applied below
     place = jax.vmap(place_fingers, in_axes=(None, None, 0, 0))
 
     def loss(u, tau, soft):
-        batch = place(base, radii, objs, u)
+        batch = place(base, surf, objs, u)
         Q = getattr(quality(batch, tau, soft), kind)
-        pen = _penetrations(base, radii, objs, batch.finger_points, clearance)
+        pen = _penetrations(base, surf, objs, batch.finger_points, clearance)
         per = -jnp.log(Q) + w_collision * jnp.sum(pen, axis=1)
         return jnp.sum(per), Q
 
@@ -150,10 +144,10 @@ def _search(base, radii, objs, u0, taus, softs, lr, clearance, w_collision, *, k
 
 
 @functools.partial(jax.jit, static_argnames=("careful",))
-def _exact(base, radii, objs, u, clearance, careful=False):
-    batch = jax.vmap(place_fingers, in_axes=(None, None, 0, 0))(base, radii, objs, u)
+def _exact(base, surf, objs, u, clearance, careful=False):
+    batch = jax.vmap(place_fingers, in_axes=(None, None, 0, 0))(base, surf, objs, u)
     res = analyse_batch_impl(batch, careful=careful)
-    pen = _penetrations(base, radii, objs, batch.finger_points, clearance)
+    pen = _penetrations(base, surf, objs, batch.finger_points, clearance)
     return res, jnp.all(pen == 0.0, axis=1), batch
 
 
@@ -191,7 +185,7 @@ def optimise(
         raise ValueError(f"fingers must be a positive integer, got {fingers!r}")
     template, mu = _template(scene, fingers, mu)
     base = jax.tree_util.tree_map(lambda x: x[0], pack([template]))
-    radii = jnp.asarray(template.radii)
+    surf = jax.tree_util.tree_map(jnp.asarray, surfaces(list(template.shapes), template.dim))
     rng = np.random.default_rng(seed)
     objs = jnp.asarray(assignments(template.m, fingers, starts, rng), jnp.int32)
     u0 = jnp.asarray(initial_directions(template, np.asarray(objs), structured, rng))
@@ -208,16 +202,16 @@ def optimise(
     every = max(1, min(every, steps))
     t0 = time.perf_counter()
     u, Qs, snaps = _search(
-        base, radii, objs, u0, taus, softs, lrs, clearance, w_collision, kind=kind, steps=steps, every=every
+        base, surf, objs, u0, taus, softs, lrs, clearance, w_collision, kind=kind, steps=steps, every=every
     )
     u = jax.block_until_ready(u)
     search_s = time.perf_counter() - t0
 
     def verdicts(uu):
-        res, free, batch = _exact(base, radii, objs, uu, clearance)
+        res, free, batch = _exact(base, surf, objs, uu, clearance)
         undecided = ~(res.first_decided & res.second_decided)
         if bool(jnp.any(undecided)):
-            res2, _, _ = _exact(base, radii, objs, uu, clearance, careful=True)
+            res2, _, _ = _exact(base, surf, objs, uu, clearance, careful=True)
             res = jax.tree_util.tree_map(
                 lambda a, b: jnp.where(undecided.reshape((-1,) + (1,) * (a.ndim - 1)), b, a), res, res2
             )
@@ -252,15 +246,7 @@ def optimise(
     }
     if ok.any():
         b = int(np.argmax(Q))
-        s = template.to_json()
-        for j, f in enumerate(s["fingers"]):
-            f.update(
-                object=int(batch.finger_objects[b, j]),
-                point=np.asarray(batch.finger_points[b, j]).tolist(),
-                normal=np.asarray(batch.finger_normals[b, j]).tolist(),
-                mu=mu,
-            )
-        best = s
+        best = unpack(jax.device_get(batch), template, b).to_json()
         out.update(
             best_start=b,
             best_quality=float(Q[b]),

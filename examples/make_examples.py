@@ -58,6 +58,97 @@ def line3_three_fingers():
     return scene
 
 
+def books_on_a_shelf():
+    """Three books (2D boxes 1 x 3) standing in a row, held by a finger on each outer cover and one on the
+    middle book's top; object contacts found from the shapes."""
+    return {
+        "dim": 2,
+        "name": "three books on a shelf",
+        "objects": [{"shape": {"type": "box", "size": [1, 3]}, "position": [float(x), 0.0], "density": 1.0}
+                    for x in range(3)],  # fmt: skip
+        "object_contacts": "auto",
+        "contact_mu": 0.5,
+        "fingers": [
+            {"object": 0, "direction": [-1, 0.3], "mu": 0.5},
+            {"object": 2, "direction": [1, -0.3], "mu": 0.5},
+            {"object": 1, "direction": [0, 1], "mu": 0.5},
+        ],
+    }
+
+
+def stacked_boxes():
+    """A 1 m cube on a 2 x 2 x 1 box (3D), two fingers on the lower box's sides, one under it, one on the top."""
+    return {
+        "dim": 3,
+        "friction_edges": 8,
+        "name": "two stacked boxes",
+        "objects": [
+            {"shape": {"type": "box", "size": [2, 2, 1]}, "position": [0, 0, 0], "density": 1.0},
+            {"shape": {"type": "box", "size": [1, 1, 1]}, "position": [0, 0, 1.0], "density": 1.0},
+        ],
+        "object_contacts": "auto",
+        "contact_mu": 0.5,
+        "fingers": [
+            {"object": 0, "direction": [1, 0, -0.3], "mu": 0.5},
+            {"object": 0, "direction": [-1, 0, -0.3], "mu": 0.5},
+            {"object": 0, "direction": [0, 0, -1], "mu": 0.5},
+            {"object": 1, "direction": [0, 0, 1], "mu": 0.5},
+        ],
+    }
+
+
+def cylinder_on_box():
+    """A can (cylinder r 0.3, h 1) standing on a 2 x 2 x 0.5 box."""
+    return {
+        "dim": 3,
+        "friction_edges": 8,
+        "name": "a cylinder standing on a box",
+        "objects": [
+            {"shape": {"type": "box", "size": [2, 2, 0.5]}, "position": [0, 0, 0], "density": 1.0},
+            {"shape": {"type": "cylinder", "radius": 0.3, "height": 1.0}, "position": [0, 0, 0.75], "density": 1.0},
+        ],
+        "object_contacts": "auto",
+        "contact_mu": 0.5,
+        "fingers": [
+            {"object": 0, "direction": [1, 0, -0.2], "mu": 0.5},
+            {"object": 0, "direction": [-1, 0, -0.2], "mu": 0.5},
+            {"object": 0, "direction": [0, 0, -1], "mu": 0.5},
+            {"object": 1, "direction": [0, 0, 1], "mu": 0.5},
+        ],
+    }
+
+
+def nut_on_box():
+    """A hexagonal nut (the triangle mesh meshes/hex_nut.obj) lying on a box."""
+    return {
+        "dim": 3,
+        "friction_edges": 8,
+        "name": "a mesh object (hexagonal prism) on a box",
+        "objects": [
+            {"shape": {"type": "box", "size": [2, 2, 0.5]}, "position": [0, 0, 0], "density": 1.0},
+            {"shape": {"type": "mesh", "file": "meshes/hex_nut.obj"}, "density": 1.0},
+        ],
+        "object_contacts": "auto",
+        "contact_mu": 0.5,
+        "fingers": [
+            {"object": 0, "direction": [1, 0, -0.2], "mu": 0.5},
+            {"object": 0, "direction": [-1, 0, -0.2], "mu": 0.5},
+            {"object": 0, "direction": [0, 0, -1], "mu": 0.5},
+            {"object": 1, "direction": [0, 0, 1], "mu": 0.5},
+        ],
+    }
+
+
+def write_nut_mesh(path: Path) -> None:
+    """The hexagonal prism (circumradius 0.3, height 0.4) standing on z = 0.25, as an OBJ (trimesh)."""
+    import trimesh
+
+    nut = trimesh.creation.cylinder(radius=0.3, height=0.4, sections=6)
+    nut.apply_translation([0.0, 0.0, 0.45])
+    path.parent.mkdir(exist_ok=True)
+    nut.export(str(path))
+
+
 EXAMPLES = {
     "paper_case1.json": g.paper_case(1),
     "paper_case2.json": g.paper_case(2),
@@ -67,10 +158,15 @@ EXAMPLES = {
     "line3_three_fingers_second_kind.json": line3_three_fingers(),
     "spheres2_four_fingers.json": spheres([[(-1, 0, 0), (0, 1, 0)], [(1, 0, 0), (0, -1, 0)]]),
     "spheres2_six_fingers.json": spheres([[(-1, 0, 0), (0, 1, 0), (0, -1, 0)], [(1, 0, 0), (0, 0, 1), (0, 0, -1)]]),
+    "books_on_a_shelf.json": books_on_a_shelf(),
+    "stacked_boxes.json": stacked_boxes(),
+    "cylinder_on_box.json": cylinder_on_box(),
+    "hex_nut_on_box.json": nut_on_box(),
 }
 
 
 def main():
+    write_nut_mesh(HERE / "meshes" / "hex_nut.obj")
     for name, scene in EXAMPLES.items():
         (HERE / name).write_text(json.dumps(scene, indent=1) + "\n")
     # a small batch file: the examples, plus two bad scenes that are reported while the others are answered
@@ -78,7 +174,8 @@ def main():
     bad_normal["fingers"][0]["normal"] = [0.0, 0.0]
     bad_mu = json.loads(json.dumps(EXAMPLES["paper_case3.json"]))
     bad_mu["object_contacts"][1]["mu"] = -0.5
-    lines = [json.dumps(s) for s in EXAMPLES.values()] + [json.dumps(bad_normal), json.dumps(bad_mu), "{not json"]
+    discs_and_spheres = [s for s in EXAMPLES.values() if "shape" not in json.dumps(s)]
+    lines = [json.dumps(s) for s in discs_and_spheres] + [json.dumps(bad_normal), json.dumps(bad_mu), "{not json"]
     (HERE / "batch_with_errors.jsonl").write_text("\n".join(lines) + "\n")
 
 

@@ -1,0 +1,360 @@
+"""Shapes: placement on every shape against analytic geometry, mass properties against closed forms,
+automatic contacts against hand-written ones, the HiGHS oracle on shape scenes, rigid motion, bad shapes."""
+
+import copy
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import afc_jax
+from afc_jax import _surface
+from afc_jax._shapes import parse_shape, surfaces
+from conftest import ROOT, key_ours, key_ref
+from highs_oracle import oracle
+
+SHAPES = [
+    (2, {"type": "disc", "radius": 0.7}, [0.3, -0.2]),
+    (2, {"type": "box", "size": [2.0, 0.6], "angle": 25.0}, [1.0, 2.0]),
+    (2, {"type": "polygon", "vertices": [[0, 0], [3, 0], [3.5, 1], [1, 2]]}, None),
+    (3, {"type": "sphere", "radius": 1.3}, [0.0, 1.0, 2.0]),
+    (3, {"type": "box", "size": [1.0, 2.0, 0.5], "rotation": [[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]]}, [1, 0, 0]),
+    (3, {"type": "cylinder", "radius": 0.4, "height": 1.5, "axis": [1, 1, 0]}, [0.0, 0.0, 0.0]),
+    (3, {"type": "mesh", "vertices": [[0, 0, 0], [2, 0, 0], [0, 1, 0], [0, 0, 1.5]],
+         "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]}, None),  # fmt: skip
+]
+
+
+def _shape(dim, spec, pos):
+    return parse_shape(spec, dim, pos, "objects[0].shape")
+
+
+@pytest.mark.parametrize("dim,spec,pos", SHAPES, ids=[s[1]["type"] + str(s[0]) for s in SHAPES])
+def test_rays_land_on_the_surface_with_inward_unit_normals(dim, spec, pos):
+    s = _shape(dim, spec, pos)
+    rng = np.random.default_rng(0)
+    surf = jax.tree_util.tree_map(jnp.asarray, surfaces([s], dim))
+    for _ in range(40):
+        u = rng.normal(size=dim)
+        u /= np.linalg.norm(u)
+        p, n = s.ray(s.centre, u, "f")
+        assert abs(s.inside_depth(p)) < 1e-9 * s.size  # on the surface
+        assert abs(np.linalg.norm(n) - 1) < 1e-12
+        assert s.inside_depth(p + 1e-4 * s.size * n) > 0  # the normal points inside
+        w = p - s.centre  # along the ray
+        assert np.allclose(w - (w @ u) * u, 0, atol=1e-9) and w @ u > 0
+        pd, nd = _surface.ray_exit(surf, 0, jnp.asarray(s.centre), jnp.asarray(u))  # device = host
+        assert np.allclose(pd, p, atol=1e-12) and np.allclose(nd, n, atol=1e-12)
+
+
+def test_rays_on_boxes_and_cylinders_against_closed_forms():
+    box = _shape(2, {"type": "box", "size": [4.0, 2.0]}, [1.0, 1.0])
+    p, n = box.ray([1.0, 1.0], [1.0, 0.2], "f")
+    assert np.allclose(p, [3.0, 1.4]) and np.allclose(n, [-1, 0])
+    p, n = box.ray([1.0, 1.0], [0.5, 1.0], "f")
+    assert np.allclose(p, [1.5, 2.0]) and np.allclose(n, [0, -1])
+    cyl = _shape(3, {"type": "cylinder", "radius": 1.0, "height": 2.0}, [0, 0, 0])
+    p, n = cyl.ray([0, 0, 0], [1.0, 0.0, 0.5], "f")
+    assert np.allclose(p, [1.0, 0.0, 0.5]) and np.allclose(n, [-1, 0, 0])
+    p, n = cyl.ray([0, 0, 0], [0.2, 0.0, 1.0], "f")
+    assert np.allclose(p, [0.2, 0.0, 1.0]) and np.allclose(n, [0, 0, -1])
+
+
+def test_perimeter_and_sites_lie_on_the_surface():
+    poly = _shape(2, {"type": "polygon", "vertices": [[0, 0], [3, 0], [3.5, 1], [1, 2]]}, None)
+    surf = surfaces([poly], 2)
+    p0, n0 = _surface.perimeter_point(surf, 0, 0.0, xp=np)
+    assert np.allclose(p0, [0, 0]) and np.allclose(n0, [0, 1])  # first vertex, first edge's inward normal
+    L = surf.perimeter_cum[0, -1]
+    p, n = _surface.perimeter_point(surf, 0, 4.0 / L, xp=np)  # 3 along the first edge, 1 up the second
+    e = np.array([0.5, 1.0]) / math.hypot(0.5, 1.0)
+    assert np.allclose(p, np.array([3, 0]) + e) and np.allclose(n, [-e[1], e[0]])
+    disc = _shape(2, {"type": "disc", "radius": 2.0}, [1.0, 0.0])
+    p, n = _surface.perimeter_point(surfaces([disc], 2), 0, 0.25, xp=np)
+    assert np.allclose(p, [1.0, 2.0]) and np.allclose(n, [0, -1])
+    for dim, spec, pos in SHAPES:
+        s = _shape(dim, spec, pos)
+        pts, nrm = s.sites(64, seed=1)
+        assert pts.shape == (64, dim)
+        assert max(abs(s.inside_depth(x)) for x in pts) < 1e-9 * s.size
+        assert all(s.inside_depth(x + 1e-4 * s.size * v) > 0 for x, v in zip(pts, nrm))
+
+
+def test_mass_properties_against_closed_forms_and_a_mesh_of_the_same_box():
+    m, c, I = _shape(2, {"type": "box", "size": [2.0, 0.5], "angle": 40}, [1, 1]).mass_properties(3.0)
+    assert np.isclose(m, 3.0) and np.allclose(c, [1, 1]) and np.isclose(I[0, 0], 3.0 * (4 + 0.25) / 12)
+    square = _shape(2, {"type": "polygon", "vertices": [[0, 0], [2, 0], [2, 0.5], [0, 0.5]]}, None)
+    m2, c2, I2 = square.mass_properties(3.0)
+    assert np.isclose(m2, m) and np.allclose(c2, [1, 0.25]) and np.isclose(I2[0, 0], I[0, 0])
+    R = [[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]]
+    box = _shape(3, {"type": "box", "size": [1.0, 2.0, 3.0], "rotation": R}, [1, 2, 3])
+    m, c, I = box.mass_properties(2.0)
+    body = np.diag([4 + 9, 1 + 9, 1 + 4]) * 12.0 / 12
+    assert np.isclose(m, 12.0) and np.allclose(I, np.asarray(R) @ body @ np.asarray(R).T)
+    mesh = _shape(3, {"type": "mesh", "vertices": box.vertices.tolist(), "faces": box.faces.tolist()}, None)
+    mm, cm, Im = mesh.mass_properties(2.0)
+    assert np.isclose(mm, m) and np.allclose(cm, [1, 2, 3]) and np.allclose(Im, I)
+    cyl = _shape(3, {"type": "cylinder", "radius": 0.5, "height": 2.0, "axis": [0, 0, 1]}, [0, 0, 0])
+    m, _, I = cyl.mass_properties(1.0)
+    assert np.isclose(m, math.pi * 0.5) and np.allclose(np.diag(I), [m * (0.75 + 4) / 12] * 2 + [m * 0.125])
+    disc = afc_jax.parse_scene({"dim": 2, "objects": [{"position": [0, 0], "radius": 2.0, "density": 0.5}]})
+    assert np.isclose(disc.masses[0], 2 * math.pi) and np.isclose(disc.inertias[0, 0, 0], 2 * math.pi * 2)
+
+
+def _books(mu=0.5, contacts="auto"):
+    return json.loads((ROOT / "examples" / "books_on_a_shelf.json").read_text()) | (
+        {} if contacts == "auto" else {"object_contacts": contacts}
+    )
+
+
+def test_automatic_contacts_equal_the_hand_written_ones():
+    hand = [
+        {"objects": [0, 1], "point": [0.5, 1.5], "normal": [-1, 0], "mu": 0.5},
+        {"objects": [0, 1], "point": [0.5, -1.5], "normal": [-1, 0], "mu": 0.5},
+        {"objects": [1, 2], "point": [1.5, 1.5], "normal": [-1, 0], "mu": 0.5},
+        {"objects": [1, 2], "point": [1.5, -1.5], "normal": [-1, 0], "mu": 0.5},
+    ]
+    auto = afc_jax.parse_scene(_books())
+    manual = _books(contacts=hand)
+    manual.pop("contact_mu")
+    manual = afc_jax.parse_scene(manual)
+    got = sorted(map(tuple, np.round(np.c_[auto.contact_objects, auto.contact_points, auto.contact_normals], 9)))
+    want = sorted(map(tuple, np.round(np.c_[manual.contact_objects, manual.contact_points, manual.contact_normals], 9)))
+    assert got == want
+    assert afc_jax.check(auto) == afc_jax.check(manual)
+    # 3D: the stacked boxes' face patch is the upper box's bottom face (4 corners)
+    stacked = json.loads((ROOT / "examples" / "stacked_boxes.json").read_text())
+    s = afc_jax.parse_scene(stacked)
+    corners = sorted(map(tuple, np.round(s.contact_points, 9)))
+    assert corners == sorted((x, y, 0.5) for x in (-0.5, 0.5) for y in (-0.5, 0.5))
+    assert np.allclose(s.contact_normals, [0, 0, -1]) and (s.contact_objects == [0, 1]).all()
+    hand3 = copy.deepcopy(stacked)
+    hand3.pop("contact_mu")
+    hand3["object_contacts"] = [{"objects": [0, 1], "point": list(p), "normal": [0, 0, -1], "mu": 0.5} for p in corners]
+    assert key_ours(afc_jax.check(hand3)) == key_ours(afc_jax.check(stacked))
+
+
+def test_a_hexagonal_mesh_face_gives_the_six_corners_and_a_cylinder_one_patch():
+    nut = afc_jax.io.load_scenes(ROOT / "examples" / "hex_nut_on_box.json")[0]
+    assert nut.r == 6 and np.allclose(np.linalg.norm(nut.contact_points[:, :2], axis=1), 0.3, atol=1e-9)
+    cyl = afc_jax.parse_scene(json.loads((ROOT / "examples" / "cylinder_on_box.json").read_text()))
+    assert cyl.r >= 3 and np.allclose(cyl.contact_points[:, 2], 0.25)
+    assert np.allclose(np.linalg.norm(cyl.contact_points[:, :2], axis=1), 0.3, atol=1e-9)
+
+
+def _rot2(a):
+    return np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+
+
+def random_box_row(rng, m: int, n: int) -> dict:
+    """m 2D boxes of random sizes side by side on a line (bottoms level), n fingers by random rays."""
+    widths, heights = rng.uniform(0.5, 2.0, m), rng.uniform(0.5, 3.0, m)
+    x = np.concatenate([[0.0], np.cumsum(widths)])
+    objs = [{"shape": {"type": "box", "size": [float(widths[i]), float(heights[i])]},
+             "position": [float(x[i] + widths[i] / 2), float(heights[i] / 2)], "density": 1.0} for i in range(m)]  # fmt: skip
+    mu = float(rng.choice([0.2, 0.5, 1.0]))
+    fingers = [{"object": int(rng.integers(m)), "direction": rng.normal(size=2).tolist(), "mu": mu} for _ in range(n)]
+    return {"dim": 2, "objects": objs, "object_contacts": "auto", "contact_mu": mu, "fingers": fingers}
+
+
+def random_stack(rng, m: int, n: int) -> dict:
+    """m 3D boxes (or a cylinder on top) stacked with random sizes and offsets, n fingers by random rays."""
+    objs, z = [], 0.0
+    for i in range(m):
+        a, b, c = rng.uniform(0.6, 1.5, 3)
+        off = rng.uniform(-0.2, 0.2, 2) if i else np.zeros(2)
+        if i == m - 1 and rng.random() < 0.4:
+            shape = {"type": "cylinder", "radius": float(min(a, b) / 2), "height": float(c)}
+        else:
+            shape = {"type": "box", "size": [float(a), float(b), float(c)]}
+        objs.append({"shape": shape, "position": [float(off[0]), float(off[1]), z + c / 2], "density": 1.0})
+        z += c
+    mu = float(rng.choice([0.3, 0.6, 1.0]))
+    fingers = [{"object": int(rng.integers(m)), "direction": rng.normal(size=3).tolist(), "mu": mu} for _ in range(n)]
+    return {"dim": 3, "friction_edges": 6, "objects": objs, "object_contacts": "auto", "contact_mu": mu,
+            "fingers": fingers}  # fmt: skip
+
+
+@pytest.mark.slow
+def test_shape_scenes_agree_with_the_highs_oracle():
+    rng = np.random.default_rng(7)
+    scenes = [random_box_row(rng, int(rng.integers(1, 4)), int(rng.integers(2, 7))) for _ in range(60)]
+    scenes += [random_stack(rng, int(rng.integers(1, 3)), int(rng.integers(3, 9))) for _ in range(40)]
+    parsed = [afc_jax.parse_scene(s) for s in scenes]
+    reps = afc_jax.analyse(parsed)
+    holds = 0
+    for s, rep in zip(parsed, reps):
+        ref = oracle(s.to_json())
+        assert key_ours(rep) == key_ref(ref), s.to_json()
+        holds += ref["first_kind"] + ref["second_kind"]
+    assert holds >= 20  # the family is not trivially all-fail
+
+
+def test_a_rotated_and_moved_box_scene_keeps_its_verdicts():
+    rng = np.random.default_rng(3)
+    base = _books()
+    a, shift = 0.7, np.array([5.0, -3.0])
+    R = _rot2(a)
+    moved = copy.deepcopy(base)
+    for o in moved["objects"]:
+        o["position"] = (R @ o["position"] + shift).tolist()
+        o["shape"]["angle"] = math.degrees(a)
+    for f in moved["fingers"]:
+        f["direction"] = (R @ f["direction"]).tolist()
+    r0, r1 = afc_jax.check(base), afc_jax.check(moved)
+    assert key_ours(r0) == key_ours(r1)  # Q uses the frame's axes (docs/model.md): only verdicts are compared
+    shifted = copy.deepcopy(base)
+    for o in shifted["objects"]:
+        o["position"] = (np.asarray(o["position"]) + shift).tolist()
+    r2 = afc_jax.check(shifted)  # a translation changes nothing, Q included (to rounding)
+    assert key_ours(r2) == key_ours(r0)
+    for kind in ("first_kind", "second_kind"):
+        assert r2[kind]["quality"] == pytest.approx(r0[kind]["quality"], rel=1e-9)
+    stack = random_stack(rng, 2, 6)
+    Q = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    Q = Q if np.linalg.det(Q) > 0 else -Q
+    moved = copy.deepcopy(stack)
+    for o in moved["objects"]:
+        o["position"] = (Q @ o["position"] + 1.0).tolist()
+        if o["shape"]["type"] == "box":
+            o["shape"]["rotation"] = Q.tolist()
+        else:
+            o["shape"]["axis"] = (Q @ [0, 0, 1]).tolist()
+    for f in moved["fingers"]:
+        f["direction"] = (Q @ f["direction"]).tolist()
+    r0, r1 = afc_jax.check(stack), afc_jax.check(moved)
+    assert key_ours(r0) == key_ours(r1)
+
+
+BAD = [
+    ({"type": "polygon", "vertices": [[0, 0], [0, 1], [1, 0]]}, "objects[0].shape.vertices", "clockwise"),
+    ({"type": "polygon", "vertices": [[0, 0], [2, 0], [1, 0.2], [2, 2], [0, 2]]}, "objects[0].shape.vertices",
+     "not convex"),  # fmt: skip
+    ({"type": "polygon", "vertices": [[0, 0], [1, 0], [2, 0]]}, "objects[0].shape.vertices", "area is zero"),
+    ({"type": "box", "size": [1, 0]}, "objects[0].shape.size[1]", "positive"),
+    ({"type": "box", "size": [1, 2, 3]}, "objects[0].shape.size", "2 components"),
+    ({"type": "sphere", "radius": 1}, "objects[0].shape.type", "disc, box, polygon"),
+    ({"type": "disc", "radius": -1}, "objects[0].shape.radius", "positive"),
+    ({"type": "disc", "radius": 1, "size": 2}, "objects[0].shape.size", "unknown field"),
+]
+
+
+@pytest.mark.parametrize("shape,field,text", BAD, ids=[b[2] for b in BAD])
+def test_bad_2d_shapes_are_refused_naming_the_field(shape, field, text):
+    scene = {"dim": 2, "objects": [{"position": [0.5, 0.5], "shape": shape, "density": 1}]}
+    with pytest.raises(afc_jax.SceneError) as e:
+        afc_jax.parse_scene(scene)
+    assert e.value.field == field and text in e.value.message
+
+
+def test_bad_3d_shapes_and_fingers_are_refused_naming_the_field():
+    def err(scene):
+        with pytest.raises(afc_jax.SceneError) as e:
+            afc_jax.parse_scene(scene)
+        return e.value.field, e.value.message
+
+    open_mesh = {"type": "mesh", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+                 "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2]]}  # fmt: skip
+    f, msg = err({"dim": 3, "objects": [{"shape": open_mesh, "density": 1}]})
+    assert f == "objects[0].shape" and "closed" in msg
+    f, msg = err({"dim": 3, "objects": [{"shape": {"type": "box", "size": [1, 1, 1], "rotation": [[1, 0, 0],
+                 [0, 1, 0], [0, 0, -1]]}, "position": [0, 0, 0], "density": 1}]})  # fmt: skip
+    assert f == "objects[0].shape.rotation" and "rotation" in msg
+    f, msg = err({"dim": 3, "objects": [{"shape": {"type": "cylinder", "radius": 1, "height": 1, "axis": [0, 0, 0]},
+                                         "position": [0, 0, 0], "density": 1}]})  # fmt: skip
+    assert f == "objects[0].shape.axis"
+    box = {"shape": {"type": "box", "size": [1, 1, 1]}, "position": [0, 0, 0]}
+    f, msg = err({"dim": 3, "objects": [{**box, "density": 1, "mass": 1}]})
+    assert f == "objects[0].mass" and "either density" in msg
+    f, msg = err({"dim": 3, "objects": [{**box, "radius": 1, "density": 1}]})
+    assert f == "objects[0].radius"
+    f, msg = err({"dim": 3, "objects": [{"shape": {"type": "box", "size": [1, 1, 1]}, "density": 1}]})
+    assert f == "objects[0].position"
+    # a mass centre outside the shape: rays from it cannot be cast
+    f, msg = err({"dim": 3, "objects": [{"shape": SHAPES[-1][1], "position": [2, 0, 0], "mass": 1, "inertia": [1, 1, 1]}]})
+    assert f == "objects[0].position" and "not inside" in msg
+    scene = {"dim": 3, "objects": [{**box, "density": 1}], "fingers": [{"object": 0, "direction": [0, 0, 0], "mu": 1}]}
+    f, msg = err(scene)
+    assert f == "fingers[0].direction" and "zero" in msg
+    scene["fingers"][0] = {"object": 0, "direction": [1, 0, 0], "point": [0.5, 0, 0], "mu": 1}
+    assert err(scene)[0] == "fingers[0].point"
+    scene = {"dim": 3, "objects": [{"position": [0, 0, 0], "mass": 1, "inertia": [1, 1, 1]}],
+             "fingers": [{"object": 0, "direction": [1, 0, 0], "mu": 1}]}  # fmt: skip
+    f, msg = err(scene)
+    assert f == "fingers[0].direction" and "no shape" in msg
+
+
+def test_a_ray_that_leaves_a_non_star_shaped_mesh_twice_is_refused():
+    # a U-shaped prism (non-convex); its mass centre lies in the gap's mouth region of the U
+    pts2 = [[0, 0], [3, 0], [3, 3], [2, 3], [2, 1], [1, 1], [1, 3], [0, 3]]
+    cap = [(0, 1, 4), (0, 4, 5), (1, 2, 3), (1, 3, 4), (0, 5, 6), (0, 6, 7)]  # counter-clockwise
+    verts = [[x, y, 0.0] for x, y in pts2] + [[x, y, 1.0] for x, y in pts2]
+    faces = [[a + 8, b + 8, c + 8] for a, b, c in cap] + [[a, c, b] for a, b, c in cap]
+    for i in range(8):
+        j = (i + 1) % 8
+        faces += [[i, j, j + 8], [i, j + 8, i + 8]]
+    scene = {"dim": 3, "objects": [{"shape": {"type": "mesh", "vertices": verts, "faces": faces},
+             "position": [1.5, 0.5, 0.5], "mass": 1, "inertia": [1, 1, 1]}],
+             "fingers": [{"object": 0, "direction": [0.6, 1, 0], "mu": 1}]}  # fmt: skip
+    with pytest.raises(afc_jax.SceneError) as e:
+        afc_jax.parse_scene(scene)
+    assert e.value.field == "fingers[0].direction" and "star-shaped" in e.value.message
+
+
+def test_automatic_contacts_refuse_overlaps_and_corner_to_corner_touches():
+    def box(x, y, s=1.0):
+        return {"shape": {"type": "box", "size": [s, s]}, "position": [x, y], "density": 1}
+
+    with pytest.raises(afc_jax.SceneError) as e:
+        afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), box(0.9, 0)], "object_contacts": "auto"})
+    assert e.value.field == "object_contacts" and "overlap" in e.value.message
+    with pytest.raises(afc_jax.SceneError) as e:
+        afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), box(1, 1)], "object_contacts": "auto"})
+    assert "corner to corner" in e.value.message
+    s = afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), box(1 + 1e-3, 0)], "object_contacts": "auto"})
+    assert s.r == 0  # a visible gap: no contact
+    s = afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), box(1 + 1e-3, 0)], "object_contacts": "auto",
+                             "contact_tolerance": 1e-3})  # fmt: skip
+    assert s.r == 2
+    with pytest.raises(afc_jax.SceneError) as e:
+        afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0)], "contact_mu": 0.3})
+    assert e.value.field == "contact_mu"
+    with pytest.raises(afc_jax.SceneError) as e:
+        afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), {"position": [2, 0], "mass": 1, "inertia": 1}],
+                             "object_contacts": "auto"})  # fmt: skip
+    assert e.value.field == "objects[1].shape"
+
+
+def test_a_disc_on_a_box_and_discs_touching_get_one_contact_each():
+    scene = {"dim": 2, "objects": [
+        {"shape": {"type": "box", "size": [2, 1]}, "position": [0, 0], "density": 1},
+        {"position": [0.3, 1.0], "radius": 0.5, "density": 1},
+        {"position": [1.3, 1.0], "radius": 0.5, "density": 1}], "object_contacts": "auto"}  # fmt: skip
+    s = afc_jax.parse_scene(scene)
+    got = {tuple(p): (tuple(o), tuple(np.round(n, 12))) for o, p, n in
+           zip(s.contact_objects.tolist(), np.round(s.contact_points, 12).tolist(), s.contact_normals)}  # fmt: skip
+    assert got[(0.3, 0.5)] == ((0, 1), (0.0, -1.0)) and got[(0.8, 1.0)] == ((1, 2), (-1.0, 0.0))
+    assert s.r == 2  # disc 2 clears the box's corner (1, 0.5) by 0.083
+    corner = {"dim": 2, "objects": [scene["objects"][0], {"position": [1.3, 0.9], "radius": 0.5, "density": 1}],
+              "object_contacts": "auto"}  # fmt: skip
+    s = afc_jax.parse_scene(corner)  # a disc resting on the box's corner: the normal is along the centre line
+    assert s.r == 1 and np.allclose(s.contact_points[0], [1.0, 0.5]) and np.allclose(s.contact_normals[0], [-0.6, -0.8])
+
+
+def test_scene_to_json_round_trips_shapes():
+    for name in ("books_on_a_shelf", "stacked_boxes", "cylinder_on_box", "hex_nut_on_box"):
+        s = afc_jax.io.load_scenes(ROOT / "examples" / f"{name}.json")[0]
+        again = afc_jax.parse_scene(json.loads(json.dumps(s.to_json())))
+        assert again == s
+        assert again.shapes is not None and [x.type for x in again.shapes] == [x.type for x in s.shapes]
+
+
+def test_check_reads_mesh_files_relative_to_the_scene_file(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    from afc_jax.cli import main
+
+    assert main(["check", str(ROOT / "examples" / "hex_nut_on_box.json")]) == 0
+    assert "yes" in capsys.readouterr().out
