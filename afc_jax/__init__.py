@@ -26,7 +26,8 @@ from ._grasp import (
 )
 from ._lp import INFEASIBLE, MAX_ITER, NUMERICAL, OPTIMAL, LPResult, solve_lp
 from ._quality import Quality, lp_values, quality, quality_and_grad
-from ._scene import Scene, SceneBatch, SceneError, bucket_size, group, pack, parse_scene
+from ._scene import Scene, SceneBatch, SceneError, bucket_size, group, pack, parse_scene, unpack
+from ._shapes import Shape
 from .analysis import analyse, check, necessary_conditions
 from .io import load_scenes, read_records
 
@@ -66,6 +67,8 @@ __all__ = [
     "group",
     "pack",
     "parse_scene",
+    "unpack",
+    "Shape",
     "analyse",
     "check",
     "necessary_conditions",

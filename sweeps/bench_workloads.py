@@ -6,7 +6,10 @@ Rows (the same as the engine issue's table): ``line3_check`` (20,000 scenes, thr
 three fingers), ``mixed_check`` (5,168 oracle-style scenes: 2D and 3D, m = 1..4, up to 15 fingers, 8-edge
 pyramids), ``mixed3d_check`` (its 3D part), ``discs6_sweep`` (six discs in a line, eight fingers, 20,000
 random placements), ``spheres3_sweep`` (three spheres in a line, six fingers, 20,000 random placements),
-``line3_grid_sweep`` (``sweeps/specs/line3_three_fingers.json``, 110,592 placements).
+``line3_grid_sweep`` (``sweeps/specs/line3_three_fingers.json``, 110,592 placements); on shapes
+(``--only books_sweep,stacked_sweep --out results/workloads_shapes``): ``books_sweep`` (three 2D boxes in a
+row, three fingers anywhere on the books' perimeters, 20,000 random placements) and ``stacked_sweep`` (two
+stacked 3D boxes, four fingers at random ray directions, 20,000 random placements).
 
 For each row: the whole ``afc-jax`` process (import, parsing, compilation, solve, output) timed twice, cold
 (empty compilation cache) and warm (the cache the cold run filled); the HiGHS loop (tests/highs_oracle.py,
@@ -88,6 +91,22 @@ def sweep_spec(name: str, samples: int) -> dict:
                 }
             )
         return {"scene": s, "axes": axes, "samples": samples, "seed": 2}
+    if name == "books_sweep":
+        s = json.loads((ROOT / "examples" / "books_on_a_shelf.json").read_text())
+        axes = [
+            {"name": f"s{f}", "kind": "finger_perimeter", "finger": f, "values": {"start": 0, "stop": 1, "num": 1000}}
+            for f in range(3)
+        ]
+        return {"scene": s, "axes": axes, "samples": samples, "seed": 3}
+    if name == "stacked_sweep":
+        s = json.loads((ROOT / "examples" / "stacked_boxes.json").read_text())
+        axes = []
+        for f in range(4):
+            axes.append({"name": f"az{f}", "kind": "finger_azimuth", "finger": f,
+                         "values": {"start": 0, "stop": 360, "num": 360}})  # fmt: skip
+            axes.append({"name": f"el{f}", "kind": "finger_elevation", "finger": f,
+                         "values": {"start": -89, "stop": 89, "num": 179}})  # fmt: skip
+        return {"scene": s, "axes": axes, "samples": samples, "seed": 4}
     return json.loads((ROOT / "sweeps" / "specs" / "line3_three_fingers.json").read_text())
 
 
@@ -124,6 +143,8 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
         "discs6_sweep": 20000,
         "spheres3_sweep": 20000,
         "line3_grid_sweep": 110592,
+        "books_sweep": 20000,
+        "stacked_sweep": 20000,
     }
     count = max(100, int(sizes[name] * scale))
     work = tmp / name

@@ -1,13 +1,16 @@
 """Minimum number of fingers for each kind of AFC, found with the optimiser and checked with sweeps.
-Writes results/min_fingers/ (table.md, table.json, the best grasp of each configuration as JSON and PNG).
+Writes results/min_fingers/ (table.md, table.json, the best grasp of each configuration as JSON and PNG);
+``--configs shapes`` does the box and cylinder configurations into results/min_fingers_shapes/.
 
-    python sweeps/min_fingers.py [--starts 128] [--steps 300] [--sweep 20000]
+    python sweeps/min_fingers.py [--configs discs|shapes] [--starts 128] [--steps 300] [--sweep 20000]
 
 For each configuration and kind, n runs from one below the lower bound of the paper's counting conditions
 (first kind: n >= 2 in 2D, n >= 3 in 3D, eqs 16-17; second kind: 2n + 2r > 3m in 2D, 3n + 3r > 6m in 3D,
 eqs 19-20) upwards until ``afc-jax optimise`` finds a placement with the kind (exact check). For every n
 below the minimum that the counting conditions allow, a seeded random sweep of ``--sweep`` placements
-(every finger on a random object at a random rim/sphere direction) looks for a counter-example.
+(every finger on a random object at a random ray direction from its mass centre) looks for a
+counter-example. Object contacts of the shape configurations are found from the geometry (``"auto"``): r
+counts the point contacts (corners of each contact patch).
 """
 
 import argparse
@@ -20,6 +23,7 @@ import numpy as np
 from _common import RESULTS, machine
 
 from afc_jax import generate as gen
+from afc_jax import parse_scene
 from afc_jax.optimise import optimise
 from afc_jax.plot import draw_scene
 from afc_jax.sweep import run_sweep
@@ -56,6 +60,30 @@ CONFIGS = {
 }
 
 
+def box(size, position, **shape):
+    return {"shape": {"type": "box", "size": size, **shape}, "position": position, "density": 1.0}
+
+
+def shapes_scene(dim, objects, mu=0.5):
+    scene = {"dim": dim, "objects": objects, "object_contacts": "auto", "contact_mu": mu, "fingers": []}
+    if dim == 3:
+        scene["friction_edges"] = 8
+    return parse_scene(scene).to_json()  # contacts made explicit once
+
+
+SHAPE_CONFIGS = {
+    "two 2D boxes side by side": shapes_scene(2, [box([1, 2], [0, 0]), box([1, 2], [1, 0])]),
+    "three 2D boxes in a row": shapes_scene(2, [box([1, 3], [float(x), 0]) for x in range(3)]),
+    "a 2D box on two boxes": shapes_scene(2, [box([1, 1], [-0.75, 0]), box([1, 1], [0.75, 0]), box([3, 1], [0, 1])]),
+    "two stacked 3D boxes": shapes_scene(3, [box([2, 2, 1], [0, 0, 0]), box([1, 1, 1], [0, 0, 1])]),
+    "a cylinder standing on a box": shapes_scene(
+        3,
+        [box([2, 2, 0.5], [0, 0, 0]),
+         {"shape": {"type": "cylinder", "radius": 0.3, "height": 1.0}, "position": [0, 0, 0.75], "density": 1.0}],
+    ),  # fmt: skip
+}
+
+
 def bounds(scene):
     m, r, d = len(scene["objects"]), len(scene["object_contacts"]), scene["dim"]
     if d == 2:
@@ -67,11 +95,8 @@ def sweep_count(scene, n, kind, samples, seed=0):
     """Placements with the kind among ``samples`` random ones of n fingers (each on a random object)."""
     s = json.loads(json.dumps(scene))
     d, m = s["dim"], len(s["objects"])
-    o = s["objects"][0]
-    p = (np.asarray(o["position"]) + np.eye(d)[0]).tolist()
-    s["fingers"] = [
-        {"object": 0, "point": p, "normal": (-np.eye(d)[0]).tolist(), "mu": 1.0 if d == 2 else 0.8} for _ in range(n)
-    ]
+    mu = s["object_contacts"][0]["mu"] if s["object_contacts"] else (1.0 if d == 2 else 0.8)
+    s["fingers"] = [{"object": 0, "direction": np.eye(d)[0].tolist(), "mu": mu} for _ in range(n)]
     axes = []
     for f in range(n):
         axes.append({"name": f"o{f}", "kind": "finger_object", "finger": f, "values": list(range(m))})
@@ -101,11 +126,12 @@ def main():
     ap.add_argument("--starts", type=int, default=128)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--sweep", type=int, default=20000)
+    ap.add_argument("--configs", choices=("discs", "shapes"), default="discs")
     args = ap.parse_args()
-    out = RESULTS / "min_fingers"
+    out = RESULTS / ("min_fingers" if args.configs == "discs" else "min_fingers_shapes")
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for name, scene in CONFIGS.items():
+    for name, scene in (CONFIGS if args.configs == "discs" else SHAPE_CONFIGS).items():
         for kind in ("first", "second"):
             low = bounds(scene)[kind]
             tries = []
@@ -161,7 +187,8 @@ def main():
         json.dumps({"machine": machine(), "starts": args.starts, "steps": args.steps, "rows": rows}, indent=1) + "\n"
     )
     md = [
-        f"Machine: {machine()}; {args.starts} random starts x {args.steps} Adam steps per try.",
+        f"Machine: {machine()}; {args.starts} random starts x {args.steps} Adam steps per try. "
+        f"Command: `python sweeps/min_fingers.py --configs {args.configs}`.",
         "",
         "| configuration | m | r | kind | eqs 16-20 bound | minimum found | success rate at the minimum | "
         "wall s (search) | below the minimum |",

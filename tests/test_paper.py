@@ -61,7 +61,7 @@ def test_3d_spheres(name, second):
 
 def test_examples_agree_with_oracle_values():
     for path in sorted((ROOT / "examples").glob("*.json")):
-        sj = json.loads(path.read_text())
+        sj = afc_jax.load_scenes(path)[0].to_json()  # shapes resolved: the oracle reads explicit contacts
         r = afc_jax.check(sj, details=True)
         ref = oracle(sj, all_values=True)
         ours = [z if z is not None else np.inf for zs in r["z_first"] for z in zs] + [

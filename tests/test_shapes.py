@@ -23,8 +23,15 @@ SHAPES = [
     (3, {"type": "sphere", "radius": 1.3}, [0.0, 1.0, 2.0]),
     (3, {"type": "box", "size": [1.0, 2.0, 0.5], "rotation": [[0.8, -0.6, 0], [0.6, 0.8, 0], [0, 0, 1]]}, [1, 0, 0]),
     (3, {"type": "cylinder", "radius": 0.4, "height": 1.5, "axis": [1, 1, 0]}, [0.0, 0.0, 0.0]),
-    (3, {"type": "mesh", "vertices": [[0, 0, 0], [2, 0, 0], [0, 1, 0], [0, 0, 1.5]],
-         "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]}, None),  # fmt: skip
+    (
+        3,
+        {
+            "type": "mesh",
+            "vertices": [[0, 0, 0], [2, 0, 0], [0, 1, 0], [0, 0, 1.5]],
+            "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        },
+        None,
+    ),
 ]
 
 
@@ -153,8 +160,14 @@ def random_box_row(rng, m: int, n: int) -> dict:
     """m 2D boxes of random sizes side by side on a line (bottoms level), n fingers by random rays."""
     widths, heights = rng.uniform(0.5, 2.0, m), rng.uniform(0.5, 3.0, m)
     x = np.concatenate([[0.0], np.cumsum(widths)])
-    objs = [{"shape": {"type": "box", "size": [float(widths[i]), float(heights[i])]},
-             "position": [float(x[i] + widths[i] / 2), float(heights[i] / 2)], "density": 1.0} for i in range(m)]  # fmt: skip
+    objs = [
+        {
+            "shape": {"type": "box", "size": [float(widths[i]), float(heights[i])]},
+            "position": [float(x[i] + widths[i] / 2), float(heights[i] / 2)],
+            "density": 1.0,
+        }
+        for i in range(m)
+    ]
     mu = float(rng.choice([0.2, 0.5, 1.0]))
     fingers = [{"object": int(rng.integers(m)), "direction": rng.normal(size=2).tolist(), "mu": mu} for _ in range(n)]
     return {"dim": 2, "objects": objs, "object_contacts": "auto", "contact_mu": mu, "fingers": fingers}
@@ -174,8 +187,14 @@ def random_stack(rng, m: int, n: int) -> dict:
         z += c
     mu = float(rng.choice([0.3, 0.6, 1.0]))
     fingers = [{"object": int(rng.integers(m)), "direction": rng.normal(size=3).tolist(), "mu": mu} for _ in range(n)]
-    return {"dim": 3, "friction_edges": 6, "objects": objs, "object_contacts": "auto", "contact_mu": mu,
-            "fingers": fingers}  # fmt: skip
+    return {
+        "dim": 3,
+        "friction_edges": 6,
+        "objects": objs,
+        "object_contacts": "auto",
+        "contact_mu": mu,
+        "fingers": fingers,
+    }
 
 
 @pytest.mark.slow
@@ -231,8 +250,11 @@ def test_a_rotated_and_moved_box_scene_keeps_its_verdicts():
 
 BAD = [
     ({"type": "polygon", "vertices": [[0, 0], [0, 1], [1, 0]]}, "objects[0].shape.vertices", "clockwise"),
-    ({"type": "polygon", "vertices": [[0, 0], [2, 0], [1, 0.2], [2, 2], [0, 2]]}, "objects[0].shape.vertices",
-     "not convex"),  # fmt: skip
+    (
+        {"type": "polygon", "vertices": [[0, 0], [2, 0], [1, 0.2], [2, 2], [0, 2]]},
+        "objects[0].shape.vertices",
+        "not convex",
+    ),
     ({"type": "polygon", "vertices": [[0, 0], [1, 0], [2, 0]]}, "objects[0].shape.vertices", "area is zero"),
     ({"type": "box", "size": [1, 0]}, "objects[0].shape.size[1]", "positive"),
     ({"type": "box", "size": [1, 2, 3]}, "objects[0].shape.size", "2 components"),
@@ -256,15 +278,38 @@ def test_bad_3d_shapes_and_fingers_are_refused_naming_the_field():
             afc_jax.parse_scene(scene)
         return e.value.field, e.value.message
 
-    open_mesh = {"type": "mesh", "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
-                 "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2]]}  # fmt: skip
+    open_mesh = {
+        "type": "mesh",
+        "vertices": [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]],
+        "faces": [[0, 2, 1], [0, 1, 3], [0, 3, 2]],
+    }
     f, msg = err({"dim": 3, "objects": [{"shape": open_mesh, "density": 1}]})
     assert f == "objects[0].shape" and "closed" in msg
-    f, msg = err({"dim": 3, "objects": [{"shape": {"type": "box", "size": [1, 1, 1], "rotation": [[1, 0, 0],
-                 [0, 1, 0], [0, 0, -1]]}, "position": [0, 0, 0], "density": 1}]})  # fmt: skip
+    f, msg = err(
+        {
+            "dim": 3,
+            "objects": [
+                {
+                    "shape": {"type": "box", "size": [1, 1, 1], "rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]},
+                    "position": [0, 0, 0],
+                    "density": 1,
+                }
+            ],
+        }
+    )
     assert f == "objects[0].shape.rotation" and "rotation" in msg
-    f, msg = err({"dim": 3, "objects": [{"shape": {"type": "cylinder", "radius": 1, "height": 1, "axis": [0, 0, 0]},
-                                         "position": [0, 0, 0], "density": 1}]})  # fmt: skip
+    f, msg = err(
+        {
+            "dim": 3,
+            "objects": [
+                {
+                    "shape": {"type": "cylinder", "radius": 1, "height": 1, "axis": [0, 0, 0]},
+                    "position": [0, 0, 0],
+                    "density": 1,
+                }
+            ],
+        }
+    )
     assert f == "objects[0].shape.axis"
     box = {"shape": {"type": "box", "size": [1, 1, 1]}, "position": [0, 0, 0]}
     f, msg = err({"dim": 3, "objects": [{**box, "density": 1, "mass": 1}]})
@@ -274,15 +319,20 @@ def test_bad_3d_shapes_and_fingers_are_refused_naming_the_field():
     f, msg = err({"dim": 3, "objects": [{"shape": {"type": "box", "size": [1, 1, 1]}, "density": 1}]})
     assert f == "objects[0].position"
     # a mass centre outside the shape: rays from it cannot be cast
-    f, msg = err({"dim": 3, "objects": [{"shape": SHAPES[-1][1], "position": [2, 0, 0], "mass": 1, "inertia": [1, 1, 1]}]})
+    f, msg = err(
+        {"dim": 3, "objects": [{"shape": SHAPES[-1][1], "position": [2, 0, 0], "mass": 1, "inertia": [1, 1, 1]}]}
+    )
     assert f == "objects[0].position" and "not inside" in msg
     scene = {"dim": 3, "objects": [{**box, "density": 1}], "fingers": [{"object": 0, "direction": [0, 0, 0], "mu": 1}]}
     f, msg = err(scene)
     assert f == "fingers[0].direction" and "zero" in msg
     scene["fingers"][0] = {"object": 0, "direction": [1, 0, 0], "point": [0.5, 0, 0], "mu": 1}
     assert err(scene)[0] == "fingers[0].point"
-    scene = {"dim": 3, "objects": [{"position": [0, 0, 0], "mass": 1, "inertia": [1, 1, 1]}],
-             "fingers": [{"object": 0, "direction": [1, 0, 0], "mu": 1}]}  # fmt: skip
+    scene = {
+        "dim": 3,
+        "objects": [{"position": [0, 0, 0], "mass": 1, "inertia": [1, 1, 1]}],
+        "fingers": [{"object": 0, "direction": [1, 0, 0], "mu": 1}],
+    }
     f, msg = err(scene)
     assert f == "fingers[0].direction" and "no shape" in msg
 
@@ -296,9 +346,18 @@ def test_a_ray_that_leaves_a_non_star_shaped_mesh_twice_is_refused():
     for i in range(8):
         j = (i + 1) % 8
         faces += [[i, j, j + 8], [i, j + 8, i + 8]]
-    scene = {"dim": 3, "objects": [{"shape": {"type": "mesh", "vertices": verts, "faces": faces},
-             "position": [1.5, 0.5, 0.5], "mass": 1, "inertia": [1, 1, 1]}],
-             "fingers": [{"object": 0, "direction": [0.6, 1, 0], "mu": 1}]}  # fmt: skip
+    scene = {
+        "dim": 3,
+        "objects": [
+            {
+                "shape": {"type": "mesh", "vertices": verts, "faces": faces},
+                "position": [1.5, 0.5, 0.5],
+                "mass": 1,
+                "inertia": [1, 1, 1],
+            }
+        ],
+        "fingers": [{"object": 0, "direction": [0.6, 1, 0], "mu": 1}],
+    }
     with pytest.raises(afc_jax.SceneError) as e:
         afc_jax.parse_scene(scene)
     assert e.value.field == "fingers[0].direction" and "star-shaped" in e.value.message
@@ -316,30 +375,42 @@ def test_automatic_contacts_refuse_overlaps_and_corner_to_corner_touches():
     assert "corner to corner" in e.value.message
     s = afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), box(1 + 1e-3, 0)], "object_contacts": "auto"})
     assert s.r == 0  # a visible gap: no contact
-    s = afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), box(1 + 1e-3, 0)], "object_contacts": "auto",
-                             "contact_tolerance": 1e-3})  # fmt: skip
+    s = afc_jax.parse_scene(
+        {"dim": 2, "objects": [box(0, 0), box(1 + 1e-3, 0)], "object_contacts": "auto", "contact_tolerance": 1e-3}
+    )
     assert s.r == 2
     with pytest.raises(afc_jax.SceneError) as e:
         afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0)], "contact_mu": 0.3})
     assert e.value.field == "contact_mu"
     with pytest.raises(afc_jax.SceneError) as e:
-        afc_jax.parse_scene({"dim": 2, "objects": [box(0, 0), {"position": [2, 0], "mass": 1, "inertia": 1}],
-                             "object_contacts": "auto"})  # fmt: skip
+        afc_jax.parse_scene(
+            {"dim": 2, "objects": [box(0, 0), {"position": [2, 0], "mass": 1, "inertia": 1}], "object_contacts": "auto"}
+        )
     assert e.value.field == "objects[1].shape"
 
 
 def test_a_disc_on_a_box_and_discs_touching_get_one_contact_each():
-    scene = {"dim": 2, "objects": [
-        {"shape": {"type": "box", "size": [2, 1]}, "position": [0, 0], "density": 1},
-        {"position": [0.3, 1.0], "radius": 0.5, "density": 1},
-        {"position": [1.3, 1.0], "radius": 0.5, "density": 1}], "object_contacts": "auto"}  # fmt: skip
+    scene = {
+        "dim": 2,
+        "objects": [
+            {"shape": {"type": "box", "size": [2, 1]}, "position": [0, 0], "density": 1},
+            {"position": [0.3, 1.0], "radius": 0.5, "density": 1},
+            {"position": [1.3, 1.0], "radius": 0.5, "density": 1},
+        ],
+        "object_contacts": "auto",
+    }
     s = afc_jax.parse_scene(scene)
-    got = {tuple(p): (tuple(o), tuple(np.round(n, 12))) for o, p, n in
-           zip(s.contact_objects.tolist(), np.round(s.contact_points, 12).tolist(), s.contact_normals)}  # fmt: skip
+    got = {
+        tuple(p): (tuple(o), tuple(np.round(n, 12)))
+        for o, p, n in zip(s.contact_objects.tolist(), np.round(s.contact_points, 12).tolist(), s.contact_normals)
+    }
     assert got[(0.3, 0.5)] == ((0, 1), (0.0, -1.0)) and got[(0.8, 1.0)] == ((1, 2), (-1.0, 0.0))
     assert s.r == 2  # disc 2 clears the box's corner (1, 0.5) by 0.083
-    corner = {"dim": 2, "objects": [scene["objects"][0], {"position": [1.3, 0.9], "radius": 0.5, "density": 1}],
-              "object_contacts": "auto"}  # fmt: skip
+    corner = {
+        "dim": 2,
+        "objects": [scene["objects"][0], {"position": [1.3, 0.9], "radius": 0.5, "density": 1}],
+        "object_contacts": "auto",
+    }
     s = afc_jax.parse_scene(corner)  # a disc resting on the box's corner: the normal is along the centre line
     assert s.r == 1 and np.allclose(s.contact_points[0], [1.0, 0.5]) and np.allclose(s.contact_normals[0], [-0.6, -0.8])
 
