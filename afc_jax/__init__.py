@@ -24,6 +24,7 @@ from ._grasp import (
     normalise,
     scales,
 )
+from ._distance import Distance, Margin, distance, nnls, signed_margin
 from ._lp import INFEASIBLE, MAX_ITER, NUMERICAL, OPTIMAL, LPResult, solve_lp
 from ._quality import Quality, lp_values, quality, quality_and_grad
 from ._scene import Scene, SceneBatch, SceneError, bucket_size, group, pack, parse_scene, unpack
@@ -74,6 +75,11 @@ __all__ = [
     "necessary_conditions",
     "load_scenes",
     "read_records",
+    "Distance",
+    "Margin",
+    "distance",
+    "nnls",
+    "signed_margin",
     "Quality",
     "lp_values",
     "quality",

@@ -19,6 +19,12 @@ from ._spec import Placements, load_spec
 from ._store import atomic_write_text
 
 RESULTS = ("first_kind", "first_kind_all", "second_kind", "quality_first", "quality_second", "undecided")
+MARGINS = ("margin_first", "margin_second")
+
+
+def results(geo) -> tuple[str, ...]:
+    """The arrays a sweep stores: RESULTS, and the signed margins when the spec asks for them."""
+    return RESULTS + (MARGINS if geo.margins else ())
 
 
 _solve_chunk = jax.jit(_solve_chunk_impl, static_argnames=("axes", "careful"))

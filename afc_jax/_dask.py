@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ._chunks import RESULTS, recompute_chunk
+from ._chunks import recompute_chunk, results
 from ._config import enable_compilation_cache
 from ._spec import _spec_hash, count_placements, load_spec
 from ._store import SweepStore
@@ -17,11 +17,11 @@ def _dask_task(spec: dict, out: str, k: int, size: int) -> int:
     """One chunk on a worker: skip it if a verified file is on disk, else compute and write it (the driver
     holds the folder's lock; each worker writes only its own chunks). Returns placements done."""
     enable_compilation_cache()  # a restarted worker reuses the compiled solver
-    _, _, axes, samples, _ = load_spec(spec)
+    _, geo, axes, samples, _ = load_spec(spec)
     P = count_placements(axes, samples)
     start, stop = k * size, min((k + 1) * size, P)
     store = SweepStore(out, _spec_hash(spec))
-    if store.read_chunk(k, start, stop, RESULTS) is not None:
+    if store.read_chunk(k, start, stop, results(geo)) is not None:
         return 0
     res = recompute_chunk(spec, k, size)
     store.write_chunk(k, start, stop, res)

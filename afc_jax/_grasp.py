@@ -159,15 +159,17 @@ def _pow2(x):
     return jnp.exp2(jnp.round(jnp.log2(x)))
 
 
-def normalise(scene: SceneBatch, exact: Scales | None = None) -> tuple[SceneBatch, Scales]:
+def normalise(scene: SceneBatch, exact: Scales | None = None, *, pow2: bool = True) -> tuple[SceneBatch, Scales]:
     """The scene in units of its own size: lengths divided by a power of two near L, masses by a power of
     two near the mean mass (inertias by both), so that every program is well scaled whatever units the
     scene was written in. Powers of two make the change exact in binary floating point: no rounding
     is introduced, and the verdicts are exactly those of the scene (each program's right-hand side is
     multiplied by a positive factor, see ``docs/model.md``). Returns the scene and the power-of-two
-    :class:`Scales` used (``centre`` is p_G, not subtracted: the builders only use differences)."""
+    :class:`Scales` used (``centre`` is p_G, not subtracted: the builders only use differences).
+    ``pow2=False`` divides by L and the mean mass themselves (what unit-free measures such as the distance
+    to AFC use: the normalised scene is then the same in every unit system)."""
     sc = scales(scene) if exact is None else exact  # ``exact``: the scene's scales, if already computed
-    mass, length = _pow2(sc.mass), _pow2(sc.length)
+    mass, length = (_pow2(sc.mass), _pow2(sc.length)) if pow2 else (sc.mass, sc.length)
     inside = scene.object_mask
     one = jnp.ones((), scene.masses.dtype)
     masses = jnp.where(inside, scene.masses / mass, one)

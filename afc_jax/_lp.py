@@ -63,8 +63,8 @@ class LPResult(eqx.Module):
         return (self.status == OPTIMAL) | (self.status == INFEASIBLE)
 
 
-def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res):
-    """Two-phase simplex for a chunk. G: (B, R, N), t: (B, R)."""
+def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res):
+    """Two-phase simplex for a chunk. G: (B, R, N), t: (B, R); ``cost`` (B, N) >= 0, default all ones."""
     B, R, N = G.shape
     dtype = G.dtype
     scale = jnp.maximum(jnp.max(jnp.abs(G), axis=2), jnp.abs(t))
@@ -75,7 +75,8 @@ def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, to
 
     # Tableau, batch last: rows 0..R-1 constraints, row R phase-II costs, row R+1 phase-I costs.
     body = jnp.concatenate([jnp.transpose(Gs, (1, 2, 0)), ts.T[:, None, :]], axis=1)  # (R, N+1, B)
-    cost2 = jnp.concatenate([jnp.ones((1, N, B), dtype), jnp.zeros((1, 1, B), dtype)], axis=1)
+    c = jnp.ones((1, N, B), dtype) if cost is None else jnp.asarray(cost, dtype).T[None]
+    cost2 = jnp.concatenate([c, jnp.zeros((1, 1, B), dtype)], axis=1)
     cost1 = -jnp.sum(body, axis=0, keepdims=True)
     T0 = jnp.concatenate([body, cost2, cost1], axis=0)  # (R+2, N+1, B)
 
@@ -155,7 +156,7 @@ def _solve_chunk(G, t, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, to
     bad = (status == OPTIMAL) & ((res > tol_res) | ~jnp.all(jnp.isfinite(lam), axis=1))
     status = jnp.where(bad, NUMERICAL, status)
     ok = status == OPTIMAL
-    value = jnp.where(ok, jnp.sum(lam, axis=1), jnp.inf)
+    value = jnp.where(ok, jnp.sum(lam * c[0].T, axis=1), jnp.inf)
     lam = jnp.where(ok[:, None], lam, 0.0)
     return status, value, lam, it, basis.T
 
@@ -179,8 +180,10 @@ def lp_solve(
     tol: dict | None = None,
     careful: bool = False,
     return_basis: bool = False,
+    cost=None,
 ):
-    """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R).
+    """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R);
+    ``cost`` (P, N), non-negative, replaces the 1s of the objective (``c^T lam``).
 
     Runs chunks of ``chunk`` programs one after another (``lax.map``), each with its own simplex loop,
     so a slow program holds back only its chunk. ``careful`` is the fallback for programs that ended
@@ -197,17 +200,21 @@ def lp_solve(
     pad = nchunk * chunk - P
     Gp = jnp.pad(G, ((0, pad), (0, 0), (0, 0)))
     tp = jnp.pad(t, ((0, pad), (0, 0)))
+    cp = jnp.pad(jnp.ones((P, N), G.dtype) if cost is None else jnp.asarray(cost, G.dtype), ((0, pad), (0, 0)))
     kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
     if careful:  # Bland's rule from the start, a 4x longer cap and a 100x stricter pivot tolerance
         kw.update(max_iter=4 * max_iter, bland_after=0, tol_piv=100.0 * kw["tol_piv"])
 
-    def solve(Gc, tc):
-        return _solve_chunk(Gc, tc, **kw)
+    def solve(Gc, tc, cc):
+        return _solve_chunk(Gc, tc, None if cost is None else cc, **kw)
 
     if nchunk == 1:
-        out = solve(Gp, tp)
+        out = solve(Gp, tp, cp)
     else:
-        out = jax.lax.map(lambda xs: solve(*xs), (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R)))
+        out = jax.lax.map(
+            lambda xs: solve(*xs),
+            (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R), cp.reshape(nchunk, chunk, N)),
+        )
         out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
     out = tuple(o[:P] for o in out)
     return out if return_basis else out[:4]

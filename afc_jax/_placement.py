@@ -29,6 +29,7 @@ from jaxtyping import ArrayLike, Bool, Float, Int
 
 from . import _surface
 from ._afc import analyse_batch_impl
+from ._distance import distance, margin
 from ._scene import SceneBatch, pack
 from ._surface import Surfaces
 
@@ -49,6 +50,7 @@ class Geometry(eqx.Module):
     table_mu: Float[ArrayLike, "V C"]
     table_mask: Bool[ArrayLike, "V C"]
     table_axis: int = eqx.field(static=True, default=-1)  # which axis the table follows; -1: none
+    margins: bool = eqx.field(static=True, default=False)  # also compute the signed margins (spec "margin")
 
 
 def _unit_rows(x):
@@ -150,9 +152,12 @@ def place_all(base, geo, values, axes):
 
 
 def solve_placements(base, geo, values, axes, careful=False):
-    res = analyse_batch_impl(place_all(base, geo, values, axes), careful=careful)
+    """Verdicts and Q of every placement of ``values``, and the signed margins (``afc_jax._distance``)
+    when ``geo.margins``."""
+    batch = place_all(base, geo, values, axes)
+    res = analyse_batch_impl(batch, careful=careful)
     undecided = ~(res.first_decided & res.second_decided)
-    return dict(
+    out = dict(
         first_kind=res.first_per_object,
         first_kind_all=res.first_kind,
         second_kind=res.second_kind,
@@ -160,3 +165,8 @@ def solve_placements(base, geo, values, axes, careful=False):
         quality_second=res.quality_second,
         undecided=undecided,
     )
+    if geo.margins:
+        dist = distance(batch, differentiable=False)
+        out["margin_first"] = margin(res.first_kind, res.quality_first_unitless, dist.first)
+        out["margin_second"] = margin(res.second_kind, res.quality_second_unitless, dist.second)
+    return out

@@ -43,31 +43,35 @@ from ._scene import SceneBatch
 sg = jax.lax.stop_gradient
 
 
-def _duals(G, basis):
+def _duals(G, basis, cost=None):
     """Dual solution y (P, R) of each program at its final basis: B^T y = c_B, where column r of B is the
-    basic column of row r (G's column, or e_r with cost 0 for an artificial left basic in a redundant row)."""
+    basic column of row r (G's column, or e_r with cost 0 for an artificial left basic in a redundant row).
+    ``cost`` (P, N): the objective's costs (default 1)."""
     P, R, N = G.shape
     structural = basis >= 0
-    cols = jnp.take_along_axis(G, jnp.clip(basis, 0, N - 1)[:, None, :], axis=2)  # (P, R, R): column r
+    idx = jnp.clip(basis, 0, N - 1)
+    cols = jnp.take_along_axis(G, idx[:, None, :], axis=2)  # (P, R, R): column r
     eye = jnp.broadcast_to(jnp.eye(R, dtype=G.dtype), (P, R, R))
     Bm = jnp.where(structural[:, None, :], cols, eye)
-    return solve(jnp.swapaxes(Bm, 1, 2), structural.astype(G.dtype))
+    cB = structural.astype(G.dtype) if cost is None else jnp.where(structural, jnp.take_along_axis(cost, idx, 1), 0.0)
+    return solve(jnp.swapaxes(Bm, 1, 2), cB)
 
 
-def lp_values(G: Float[Array, "P R N"], t: Float[Array, "P R"]):
+def lp_values(G: Float[Array, "P R N"], t: Float[Array, "P R"], cost=None):
     """Optimal values of ``min 1^T lam, G lam = t, lam >= 0`` with exact first derivatives in G and t.
 
     Returns (z, ok): z is the optimal value where ``ok`` (status OPTIMAL) and 0 elsewhere, with derivative
     y^T (dt - dG lam*) where ok and 0 elsewhere. The solve itself is not differentiated (its inputs are
     stopped); the derivative enters through a term that is zero in value."""
     Gs, ts = sg(G), sg(t)
-    status, _, lam, _, basis = lp_solve(Gs, ts, return_basis=True)
+    status, _, lam, _, basis = lp_solve(Gs, ts, return_basis=True, cost=cost)
     ok = status == OPTIMAL
-    y = _duals(Gs, basis)
+    y = _duals(Gs, basis, cost)
     y = jnp.where(ok[:, None] & jnp.all(jnp.isfinite(y), axis=1, keepdims=True), y, 0.0)
     lam = jnp.where(ok[:, None], lam, 0.0)
     dz = jnp.sum(y * (t - ts), axis=1) - jnp.einsum("pr,prn,pn->p", y, G - Gs, lam)
-    return jnp.sum(lam, axis=1) + dz, ok
+    value = jnp.sum(lam if cost is None else lam * cost, axis=1)
+    return value + dz, ok
 
 
 def _unit_normals(batch: SceneBatch) -> SceneBatch:

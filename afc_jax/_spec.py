@@ -3,6 +3,7 @@ sizes and limits. Host side; see ``afc_jax.sweep`` for the format."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 
@@ -17,7 +18,7 @@ class SpecError(ValueError):
     """A sweep spec is invalid; the message names the field."""
 
 
-SPEC_KEYS = ("scene", "axes", "samples", "seed", "name", "comment")
+SPEC_KEYS = ("scene", "axes", "samples", "seed", "margin", "name", "comment")
 AXIS_KEYS = ("name", "kind", "finger", "object", "direction", "values", "sites")
 MAX_TABLE_VALUES = 10_000  # values of an object_position axis on shaped objects (contacts made per value)
 DEFAULT_SITES = 256
@@ -140,7 +141,11 @@ def load_spec(spec: dict, base_dir=None):
         samples = _int(samples, "samples", low=1)
     seed = _int(spec.get("seed", 0), "seed", low=0)
     raw = spec["scene"].get("scene", spec["scene"]) if isinstance(spec["scene"], dict) else {}
-    return scene, _geometry(scene, axes_in, axes, raw), axes, samples, seed
+    margins = spec.get("margin", False)
+    if not isinstance(margins, bool):
+        raise SpecError(f"margin: must be true or false, got {margins!r}")
+    geo = _geometry(scene, axes_in, axes, raw)
+    return scene, dataclasses.replace(geo, margins=margins), axes, samples, seed
 
 
 def _geometry(scene, axes_in, axes, raw: dict):

@@ -14,10 +14,12 @@ import numpy as np
 
 from ._afc import AFCResult, analyse_batch
 from ._config import float64
+from ._distance import distance
 from ._lp import STATUS_NAMES
 from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes
 
 CHUNK_SCENES = 4096
+_distance_batch = jax.jit(lambda b, careful: distance(b, differentiable=False, careful=careful), static_argnums=1)
 
 _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_per_object", "z_first", "status_first")
 
@@ -85,9 +87,15 @@ class Analyser:
     """
 
     def __init__(
-        self, *, chunk_scenes: int = CHUNK_SCENES, progress: Callable[[int], None] | None = None, details: bool = True
+        self,
+        *,
+        chunk_scenes: int = CHUNK_SCENES,
+        progress: Callable[[int], None] | None = None,
+        details: bool = True,
+        distances: bool = True,
     ):
         self.details = details
+        self.distances = distances
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
@@ -118,12 +126,48 @@ class Analyser:
                     self.progress(len(part))
         return unconverged
 
+    def _distances(self, out: list[dict]) -> None:
+        """Distances to AFC (``afc_jax._distance``) of the scenes where a kind fails; 0 where it holds."""
+        for row in out:
+            row["distance_first_per_object"] = [0.0] * len(row["first_per_object"])
+            row["distance_first"] = row["distance_second"] = 0.0
+        idx = [k for k, row in enumerate(out) if not (row["first_kind"] and row["second_kind"])]
+        for (dim, h, M, F, C), members in group([self.scenes[k] for k in idx]).items():
+            members = [idx[j] for j in members]
+            step = _chunk_size(len(members), self.chunk_scenes, program_bytes(dim, M, F, C, h))
+            for start in range(0, len(members), step):
+                part = members[start : start + step]
+                chunk = [self.scenes[k] for k in part]
+                chunk += [chunk[0]] * (_chunk_size(len(part), step) - len(part))
+                batch = pack(chunk, M=M, F=F, C=C)
+                d = jax.device_get(_distance_batch(batch, False))
+                if not np.all(d.converged[: len(part)]):
+                    again = jax.device_get(_distance_batch(batch, True))
+                    d = jax.tree_util.tree_map(
+                        lambda a, b: np.where(np.reshape(d.converged, (-1,) + (1,) * (a.ndim - 1)), a, b), d, again
+                    )
+                for b, k in enumerate(part):
+                    row, m = out[k], self.scenes[k].m
+                    if not d.converged[b]:  # still unfinished: no distance rather than a wrong one
+                        row["distance_first"] = row["distance_second"] = None
+                        row["distance_first_per_object"] = [None] * m
+                        continue
+                    # the LP verdict is the truth: where a kind holds its distance is 0 (D itself is below
+                    # 1e-6 there, docs/model.md)
+                    per = np.where(row["first_per_object"], 0.0, np.asarray(d.first_per_object[b, :m]))
+                    row["distance_first_per_object"] = per.tolist()
+                    row["distance_first_raw"], row["distance_second_raw"] = float(d.first[b]), float(d.second[b])
+                    row["distance_first"] = 0.0 if row["first_kind"] else float(d.first[b])
+                    row["distance_second"] = 0.0 if row["second_kind"] else float(d.second[b])
+
     @float64
     def finish(self) -> list[dict]:
         out: list[dict | None] = [None] * len(self.scenes)
         retry = self._solve(list(range(len(self.scenes))), out, careful=False)
         if retry:
             self._solve(retry, out, careful=True)
+        if self.distances:
+            self._distances(out)  # type: ignore[arg-type]
         return out  # type: ignore[return-value]
 
 
@@ -133,11 +177,12 @@ def analyse_arrays(
     chunk_scenes: int = CHUNK_SCENES,
     details: bool = True,
     progress: Callable[[int], None] | None = None,
+    distances: bool = True,
 ) -> list[dict]:
     """Analyse scenes; return, per scene, a dict of Python values (the fields of :class:`AFCResult`,
-    unpadded; without ``details`` not the per-direction ones). ``progress(k)`` is called with the
-    number of scenes finished in each chunk."""
-    an = Analyser(chunk_scenes=chunk_scenes, progress=progress, details=details)
+    unpadded; without ``details`` not the per-direction ones; with ``distances`` the distances to AFC).
+    ``progress(k)`` is called with the number of scenes finished in each chunk."""
+    an = Analyser(chunk_scenes=chunk_scenes, progress=progress, details=details, distances=distances)
     for s in scenes:
         an.add(s)
     return an.finish()
@@ -184,6 +229,12 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
         "quality": row["quality_second"],
         "quality_unitless": row["quality_second_unitless"],
     }
+    if "distance_first" in row:
+        for part, key in ((first, "first"), (second, "second")):
+            decided = part["holds"] is not None and row[f"distance_{key}"] is not None
+            part["distance"] = row[f"distance_{key}"] if decided else None
+            part["margin"] = (part["quality_unitless"] if part["holds"] else -part["distance"]) if decided else None
+        first["distance_per_object"] = row["distance_first_per_object"]
     rank_DB, rank_DO = row["rank_DB"], row["rank_DO"]
     out = {
         "dim": scene.dim,
@@ -215,12 +266,13 @@ def analyse(
     details: bool = False,
     chunk_scenes: int = CHUNK_SCENES,
     progress: Callable[[int], None] | None = None,
+    distances: bool = True,
 ) -> list[dict]:
     """Verdicts for a list of scenes (:class:`Scene` objects or dicts in the scene format; a dict is
     validated first and a bad one raises :class:`SceneError` naming its index and field), as JSON-ready
-    dicts (see :func:`report`)."""
+    dicts (see :func:`report`); ``distances`` adds each kind's distance to AFC and signed margin."""
     scenes = [_as_scene(s, k) for k, s in enumerate(scenes)]
-    rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress)
+    rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress, distances=distances)
     return [report(s, r, details=details) for s, r in zip(scenes, rows)]
 
 

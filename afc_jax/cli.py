@@ -46,7 +46,7 @@ def cmd_check(args) -> int:
         from tqdm import tqdm
 
         bar = tqdm(unit="scene", file=sys.stderr, desc="afc-jax check", delay=1.0)
-    analyser = Analyser(progress=bar.update if bar else None, details=args.details)
+    analyser = Analyser(progress=bar.update if bar else None, details=args.details, distances=not args.no_distance)
     records, file_errors = [], []
     for path in args.files:
         try:
@@ -103,7 +103,9 @@ def cmd_sweep(args) -> int:
         with open(args.spec, "rb") as fh:
             spec = _json.loads(fh.read().decode("utf-8-sig"))
         spec = absolute_files(spec, Path(args.spec).parent)
-        scene, _, axes, samples, _ = load_spec(spec)
+        if args.margin:
+            spec = {**spec, "margin": True}
+        scene, geo, axes, samples, _ = load_spec(spec)
         check_size(scene, count_placements(axes, samples), args.yes)
     except (OSError, ValueError) as e:
         print(f"afc-jax sweep: {args.spec}: {e}", file=sys.stderr)
@@ -146,12 +148,14 @@ def cmd_sweep(args) -> int:
             bar.close()
     draw_scene(spec["scene"], f"{args.out}/scene.png", title="base scene of the sweep")
     if samples is None:
-        from .plot import heatmap, marginals
+        from .plot import heatmap, margin_map, marginals
 
         marginals(f"{args.out}/sweep.npz", f"{args.out}/marginals.png")
         if len(summary["shape"]) >= 2:
             for kind in ("first", "second"):
                 heatmap(f"{args.out}/sweep.npz", kind, f"{args.out}/heatmap_{kind}.png", at=at)
+                if geo.margins:
+                    margin_map(f"{args.out}/sweep.npz", kind, f"{args.out}/margin_{kind}.png", at=at)
     print(
         _json.dumps(
             {
@@ -299,13 +303,16 @@ SPEC.json:
             {"name": "y2", "kind": "object_position", "object": 2, "direction": [0, 1], "values": [0.0, 0.1]},
             {"name": "mu", "kind": "mu", "values": [0.5, 1.0]}],
    "samples": null, "seed": 0}
-  axis kinds: finger_angle (2D, degrees), finger_azimuth / finger_elevation (3D, degrees), finger_object
-  (object index), object_position (length along "direction"; its fingers and object contacts follow), mu.
+  axis kinds: finger_angle (2D, degrees), finger_azimuth / finger_elevation (3D, degrees): the finger where
+  the ray from its object's mass centre leaves the surface (any shape); finger_perimeter (2D, fraction of the
+  perimeter), finger_site (surface sample number, "sites": count), finger_object (object index),
+  object_position (length along "direction"; its fingers and object contacts follow), mu.
   "values": a list, or {"start", "stop", "num", "endpoint"} (endpoint defaults to false for the periodic
-  finger_angle and finger_azimuth). The grid is the Cartesian product of the axes; "samples": N draws N
-  seeded random placements instead. Unknown keys are errors.
-DIR gets: sweep.npz (first_kind, first_kind_all, second_kind, quality_first, quality_second, undecided,
-axis_<name>), sweep.json, scene.png, samples.jsonl, heat maps and marginals. An interrupted sweep resumes
+  finger_angle, finger_azimuth and finger_perimeter). The grid is the Cartesian product of the axes;
+  "samples": N draws N seeded random placements instead. Unknown keys are errors.
+DIR gets: sweep.npz (first_kind, first_kind_all, second_kind, quality_first, quality_second, margin_first,
+margin_second, undecided, axis_<name>), sweep.json, scene.png, samples.jsonl, heat maps, margin maps and
+marginals. An interrupted sweep resumes
 from its verified chunks when the same command is run again; one process writes DIR at a time."""
 
 
@@ -324,6 +331,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", metavar="FILE", help=".json (one scene), .jsonl (one per line), - (stdin)")
     p.add_argument("--json", action="store_true", help="one JSON object per scene on stdout (default: a table)")
     p.add_argument("--details", action="store_true", help="also report every z(e) and the LP pivot count")
+    p.add_argument(
+        "--no-distance",
+        action="store_true",
+        help="leave out each kind's distance to AFC and signed margin (about 2x faster on scenes that fail)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = sub.add_parser(
         "sweep",
@@ -351,6 +363,11 @@ def _parser() -> argparse.ArgumentParser:
         help="run the chunks on a Dask distributed cluster (e.g. tcp://host:8786); DIR must be shared",
     )
     p.add_argument("--yes", action="store_true", help="run a sweep beyond the size limit (10^8 placements, 20 GB)")
+    p.add_argument(
+        "--margin",
+        action="store_true",
+        help='also store the signed margins (as the spec\'s "margin": true) and draw them; about 3x slower',
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = sub.add_parser("optimise", help="search finger placements that maximise the AFC quality of one kind")
     p.add_argument(

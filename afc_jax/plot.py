@@ -33,12 +33,13 @@ def _label(ax: dict) -> str:
     return f"{ax['name']} ({unit})" if unit else ax["name"]
 
 
-def reduce_grid(data, kind: str, at: dict | None = None):
-    """Q of one kind on the first two axes of a grid sweep. Other axes are fixed where ``at`` names them
-    (``{axis name: value}``, the nearest grid value: a slice) and reduced by the maximum otherwise (a
-    marginal: the best over the other axes). Returns (Q (n0, n1), axes, description of the reduction)."""
+def reduce_grid(data, kind: str, at: dict | None = None, field: str = "quality"):
+    """Q (or another ``field``: ``margin``) of one kind on the first two axes of a grid sweep. Other axes
+    are fixed where ``at`` names them (``{axis name: value}``, the nearest grid value: a slice) and reduced
+    by the maximum otherwise (a marginal: the best over the other axes). Returns (values (n0, n1), axes,
+    description of the reduction)."""
     axes = _axes(data)
-    Q = data[f"quality_{kind}"]
+    Q = data[f"{field}_{kind}"]
     if Q.ndim < 2:
         raise ValueError("heatmap: needs a grid sweep with at least two axes")
     at = at or {}
@@ -91,6 +92,32 @@ def heatmap(npz_path: str | Path, kind: str, out_png: str | Path | None = None, 
     ax.set_xlabel(_label(axes[0]))
     ax.set_ylabel(_label(axes[1]))
     ax.set_title(f"{kind} kind of AFC: quality, white line = boundary" + (f"\n({how})" if how else ""), fontsize=10)
+    fig.tight_layout()
+    if out_png is not None:
+        fig.savefig(out_png, dpi=110)
+    return fig
+
+
+def margin_map(npz_path: str | Path, kind: str, out_png: str | Path | None = None, *, at: dict | None = None):
+    """The signed margin of one kind over the first two axes of a grid sweep (``afc_jax._distance``: the
+    unit-free Q where the kind holds, minus the distance to AFC where it fails), in a diverging colour map
+    centred on 0, the AFC boundary (margin 0) drawn in black. Returns the Figure."""
+    from matplotlib.colors import TwoSlopeNorm
+    from matplotlib.figure import Figure
+
+    data = np.load(npz_path)
+    Mg, axes, how = reduce_grid(data, kind, at, field="margin")
+    x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
+    fig = Figure(figsize=(5.5, 4.7))
+    ax = fig.subplots()
+    lo, hi = min(float(Mg.min()), -1e-12), max(float(Mg.max()), 1e-12)
+    im = ax.pcolormesh(x, y, Mg.T, shading="nearest", cmap="RdBu", norm=TwoSlopeNorm(0.0, lo, hi))
+    if (Mg > 0).any() and (Mg <= 0).any():
+        ax.contour(x, y, (Mg.T > 0).astype(float), levels=[0.5], colors="k", linewidths=1.0)
+    fig.colorbar(im, ax=ax, label=f"margin_{kind}: unit-free Q (> 0) or minus the distance to AFC (< 0)")
+    ax.set_xlabel(_label(axes[0]))
+    ax.set_ylabel(_label(axes[1]))
+    ax.set_title(f"{kind} kind: signed margin, black line = AFC boundary" + (f"\n({how})" if how else ""), fontsize=10)
     fig.tight_layout()
     if out_png is not None:
         fig.savefig(out_png, dpi=110)

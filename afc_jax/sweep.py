@@ -30,7 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._chunks import RESULTS, _compute_chunk, recompute_chunk, write_samples
+from ._chunks import RESULTS, _compute_chunk, recompute_chunk, results, write_samples
 from ._config import float64
 from ._placement import base_batch
 from ._scene import Scene
@@ -107,13 +107,14 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     out = store.out
     shape, P = pl.shape, len(pl)
     base = base_batch(scene, geo)
+    keys = results(geo)
     static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
     ranges = [(k, start, min(start + size, P)) for k, start in enumerate(range(0, P, size))]
     t0 = time.perf_counter()
     computed = 0
     parts: dict[int, dict] = {}
     for k, start, stop in ranges:
-        got = store.read_chunk(k, start, stop, RESULTS)
+        got = store.read_chunk(k, start, stop, keys)
         if got is not None:
             parts[k] = got
     if scheduler is not None:  # every missing chunk as a task on a Dask cluster; workers write the files
@@ -125,7 +126,7 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
         computed = run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress)
         for k, start, stop in ranges:
             if k in missing:
-                got = store.read_chunk(k, start, stop, RESULTS)
+                got = store.read_chunk(k, start, stop, keys)
                 if got is None:
                     raise RuntimeError(f"{store.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
                 parts[k] = got
@@ -141,7 +142,7 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
         if progress:
             progress(stop - start)
     elapsed = time.perf_counter() - t0
-    arrays = {key: np.concatenate([parts[k][key] for k, _, _ in ranges]) for key in RESULTS}
+    arrays = {key: np.concatenate([parts[k][key] for k, _, _ in ranges]) for key in keys}
     arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}
     arrays.update({f"axis_{a[0]}": a[3] for a in axes})
     arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))

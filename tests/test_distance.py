@@ -1,0 +1,189 @@
+"""Distance to AFC (the QP relaxation) and the signed margin: the batched NNLS against scipy's, D = 0
+exactly where the LP verdict holds and above a stated tolerance where it fails (oracle-style scenes), unit
+and translation invariance, envelope-theorem gradients against finite differences, continuity across the
+boundary, and the fields check --json reports."""
+
+import copy
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import nnls as scipy_nnls
+
+import afc_jax
+from afc_jax import generate as gen
+from conftest import degenerate_family
+from test_units import UNITS, rescale
+
+TOL = 1e-9  # D below this: the kind holds (the LP verdict); every failing oracle scene is far above it
+
+
+def test_nnls_matches_scipy():
+    rng = np.random.default_rng(0)
+    for R, N in [(3, 4), (7, 10), (12, 40)]:
+        G = rng.normal(size=(50, R, N))
+        t = rng.normal(size=(50, R))
+        x0 = np.maximum(rng.normal(size=(50, N)), 0) * (rng.random((50, N)) < 0.3)
+        t[:25] = np.einsum("prn,pn->pr", G[:25], x0[:25])  # half inside the cone
+        x, status = jax.jit(afc_jax.nnls)(G, t)
+        x = np.asarray(x)
+        assert (np.asarray(status) == 0).all() and x.min() >= 0
+        ours = np.linalg.norm(np.einsum("prn,pn->pr", G, x) - t, axis=1)
+        ref = np.array([scipy_nnls(G[k], t[k], maxiter=20 * N)[1] for k in range(50)])
+        assert np.allclose(ours, ref, rtol=1e-9, atol=1e-11)
+        assert ours[:25].max() < 1e-10
+
+
+@pytest.fixture(scope="module")
+def oracle_style():
+    scenes = gen.random_scenes(160, seed=5) + degenerate_family(np.random.default_rng(9), 20)
+    return scenes, afc_jax.analyse(scenes)
+
+
+def test_distance_is_zero_exactly_where_the_kind_holds(oracle_style):
+    scenes, reps = oracle_style
+    gap = {"first_kind": [], "second_kind": []}
+    for rep in reps:
+        for kind in gap:
+            part = rep[kind]
+            assert 0.0 <= part["distance"] <= 1.0 + 1e-12
+            if part["holds"]:
+                assert part["distance"] < TOL and part["margin"] == part["quality_unitless"] > 0
+            else:
+                gap[kind].append(part["distance"])
+                assert part["margin"] == -part["distance"]
+    for kind, ds in gap.items():
+        assert len(ds) > 30 and min(ds) > 1e3 * TOL, (kind, min(ds))
+
+
+@pytest.mark.parametrize("units", ["inch_pound", "shifted_10_sizes"])
+def test_distance_does_not_depend_on_units_or_position(oracle_style, units):
+    scenes, base = oracle_style
+    s, k, shift = UNITS[units]
+    out = afc_jax.analyse([rescale(x, s, k, shift) for x in scenes])
+    for a, b in zip(base, out):
+        for kind in ("first_kind", "second_kind"):
+            assert b[kind]["distance"] == pytest.approx(a[kind]["distance"], rel=1e-6, abs=1e-9)
+
+
+def _failing_batch(dim, seed):
+    rng = np.random.default_rng(seed)
+    while True:
+        s = gen.random_scene(rng, dim, int(rng.integers(1, 3)), int(rng.integers(2, 5)))
+        rep = afc_jax.check(s)
+        if not rep["second_kind"]["holds"] and rep["second_kind"]["distance"] > 1e-3:
+            return afc_jax.pack([afc_jax.parse_scene(s)])
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_distance_gradient_matches_finite_differences(dim):
+    batch = _failing_batch(dim, 3 + dim)
+
+    @eqx.filter_jit
+    def D(b):
+        return jnp.sum(afc_jax.distance(b).second)
+
+    g = eqx.filter_jit(eqx.filter_grad(D))(batch)
+    rng = np.random.default_rng(1)
+    for field in ("finger_points", "finger_normals", "contact_points", "positions"):
+        base = np.asarray(getattr(batch, field))
+        v = rng.normal(size=base.shape)
+        eps = 1e-6
+        plus = eqx.tree_at(lambda b: getattr(b, field), batch, jnp.asarray(base + eps * v))
+        minus = eqx.tree_at(lambda b: getattr(b, field), batch, jnp.asarray(base - eps * v))
+        fd = (float(D(plus)) - float(D(minus))) / (2 * eps)
+        an = float(np.sum(np.asarray(getattr(g, field)) * v))
+        assert an == pytest.approx(fd, rel=1e-4, abs=1e-7), field
+
+
+def _oracle_distances(scene, norm):
+    """Per kind, max over directions of the relative distance, by scipy on numpy matrices (tests/highs_oracle)."""
+    from scipy.optimize import linprog
+
+    from highs_oracle import matrices
+
+    M = matrices(scene)
+    q, m, W, AV = M["q"], M["m"], M["W"], M["AV"]
+
+    def d(G, t):
+        if norm == "l2":
+            return scipy_nnls(G, t, maxiter=50 * G.shape[1])[1] / np.linalg.norm(t)
+        R, N = G.shape
+        c = np.concatenate([np.zeros(N), np.ones(2 * R)])
+        r = linprog(c, A_eq=np.hstack([G, np.eye(R), -np.eye(R)]), b_eq=t, bounds=(0, None), method="highs")
+        return r.fun / np.abs(t).sum()
+
+    dirs = np.vstack([np.eye(q), -np.eye(q)])
+    first = max(
+        d(np.vstack([W[q * i : q * i + q], AV]), np.concatenate([M["blocks"][i] @ e, np.zeros(AV.shape[0])]))
+        for i in range(m)
+        for e in dirs
+    )
+    second = max(d(W, M["MBDG"] @ e) for e in dirs)
+    return first, second
+
+
+def _in_own_units(scene):
+    s = afc_jax.parse_scene(scene)
+    w = s.masses
+    pG = (w[:, None] * s.positions).sum(0) / w.sum()
+    J = s.inertias[:, 0, 0] if s.dim == 2 else np.trace(s.inertias, axis1=1, axis2=2) / 2
+    L = np.sqrt(((w * ((s.positions - pG) ** 2).sum(1)).sum() + J.sum()) / w.sum())
+    return rescale(s.to_json(), 1 / L, 1 / w.mean(), 0.0)
+
+
+@pytest.mark.parametrize("norm", ["l1", "l2"])
+def test_distances_equal_scipy_on_the_scene_in_its_own_units(norm):
+    rng = np.random.default_rng(4)
+    for dim in (2, 3):
+        scenes = [gen.random_scene(rng, dim, int(rng.integers(1, 3)), int(rng.integers(2, 6))) for _ in range(6)]
+        d = jax.jit(lambda b: afc_jax.distance(b, norm))(afc_jax.pack([afc_jax.parse_scene(s) for s in scenes]))
+        for b, s in enumerate(scenes):
+            ref = _oracle_distances(_in_own_units(s), norm)
+            assert float(d.first[b]) == pytest.approx(ref[0], rel=1e-7, abs=1e-9)
+            assert float(d.second[b]) == pytest.approx(ref[1], rel=1e-7, abs=1e-9)
+
+
+def test_the_distance_jumps_where_the_cone_loses_a_direction():
+    """D is continuous in the required wrench t, not in the contacts: where moving a finger makes the cone of
+    contact wrenches lose a direction, D jumps from 0 to a finite value (here about 0.72, the independent
+    scipy computation agrees). Inside, the margin (Q) goes to 0 at the boundary."""
+    s0 = gen.line_of_discs(2)
+    s0["fingers"] = [gen.finger_on_disc(s0, 0, 200, 0.6), gen.finger_on_disc(s0, 0, 100, 0.6),
+                     gen.finger_on_disc(s0, 1, 330, 0.6), gen.finger_on_disc(s0, 1, 60, 0.6)]  # fmt: skip
+    reps = []
+    for a in (119.9, 120.1):
+        s = copy.deepcopy(s0)
+        s["fingers"][0] = gen.finger_on_disc(s, 0, a, 0.6)
+        reps.append((afc_jax.check(s), _oracle_distances(_in_own_units(s), "l1")))
+    (out, ref_out), (inside, _) = reps
+    assert not out["first_kind"]["holds"] and inside["first_kind"]["holds"]
+    assert out["first_kind"]["distance"] == pytest.approx(ref_out[0], rel=1e-7) and ref_out[0] > 0.5
+    assert 0 < inside["first_kind"]["margin"] < 0.01
+
+
+def test_signed_margin_is_the_reported_margin_and_differentiable():
+    scenes = [gen.paper_case(3), gen.paper_case(2), gen.paper_case(1)]
+    batch = afc_jax.pack([afc_jax.parse_scene(s) for s in scenes])
+    mg = eqx.filter_jit(afc_jax.signed_margin)(batch)
+    reps = afc_jax.analyse(scenes)
+    for b, r in enumerate(reps):
+        assert float(mg.first[b]) == pytest.approx(r["first_kind"]["margin"], rel=1e-9, abs=1e-12)
+        assert float(mg.second[b]) == pytest.approx(r["second_kind"]["margin"], rel=1e-9, abs=1e-12)
+    g = eqx.filter_jit(eqx.filter_grad(lambda bb: jnp.sum(afc_jax.signed_margin(bb).second)))(batch)
+    assert np.all(np.isfinite(np.asarray(g.finger_points)))
+
+
+def test_check_json_reports_distance_and_margin(capsys):
+    from afc_jax.cli import main
+
+    assert main(["check", "--json", "examples/paper_case2.json"]) == 0
+    import json
+
+    rec = json.loads(capsys.readouterr().out.splitlines()[0])
+    assert rec["first_kind"]["distance"] == 0.0 and rec["first_kind"]["margin"] > 0
+    assert rec["second_kind"]["distance"] > 0 and rec["second_kind"]["margin"] == -rec["second_kind"]["distance"]
+    scene = copy.deepcopy(gen.paper_case(2))
+    assert afc_jax.check(scene, distances=False)["second_kind"].get("distance") is None
