@@ -147,8 +147,12 @@ def cmd_sweep(args) -> int:
         if bar is not None:
             bar.close()
     draw_scene(spec["scene"], f"{args.out}/scene.png", title="base scene of the sweep")
+    if samples is not None and summary.get("estimates"):
+        from .plot import sample_marginals
+
+        sample_marginals(summary, f"{args.out}/marginals.png")
     if samples is None:
-        from .plot import heatmap, margin_map, marginals
+        from .plot import heatmap, margin_map, marginals, tolerance_map
 
         marginals(f"{args.out}/sweep.npz", f"{args.out}/marginals.png")
         if len(summary["shape"]) >= 2:
@@ -156,6 +160,8 @@ def cmd_sweep(args) -> int:
                 heatmap(f"{args.out}/sweep.npz", kind, f"{args.out}/heatmap_{kind}.png", at=at)
                 if geo.margins:
                     margin_map(f"{args.out}/sweep.npz", kind, f"{args.out}/margin_{kind}.png", at=at)
+                if summary.get("tolerance"):
+                    tolerance_map(f"{args.out}/sweep.npz", kind, f"{args.out}/tolerance_{kind}.png", at=at)
     print(
         _json.dumps(
             {

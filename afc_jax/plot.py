@@ -124,6 +124,66 @@ def margin_map(npz_path: str | Path, kind: str, out_png: str | Path | None = Non
     return fig
 
 
+def tolerance_map(npz_path: str | Path, kind: str, out_png: str | Path | None = None, *, at: dict | None = None):
+    """Placement tolerance of one kind (degrees: the largest change of every finger angle that keeps the
+    kind, ``afc_jax._tolerance``) over the first two axes of a grid sweep, the most tolerant placement
+    marked. Returns the Figure."""
+    from matplotlib.figure import Figure
+
+    data = np.load(npz_path)
+    T, axes, how = reduce_grid(data, kind, at, field="tolerance")
+    x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
+    fig = Figure(figsize=(5.5, 4.7))
+    ax = fig.subplots()
+    im = ax.pcolormesh(x, y, T.T, shading="nearest", cmap="magma", vmin=0.0, vmax=max(float(T.max()), 1e-12))
+    if T.max() > 0:
+        i, j = np.unravel_index(int(np.argmax(T)), T.shape)
+        ax.plot(x[i], y[j], "c*", ms=12, label=f"most tolerant: +-{T.max():g} deg")
+        ax.legend(loc="upper right", fontsize=8)
+    fig.colorbar(im, ax=ax, label=f"tolerance of the {kind} kind (deg; 0: it fails)")
+    ax.set_xlabel(_label(axes[0]))
+    ax.set_ylabel(_label(axes[1]))
+    ax.set_title(f"{kind} kind: placement tolerance" + (f"\n({how})" if how else ""), fontsize=10)
+    fig.tight_layout()
+    if out_png is not None:
+        fig.savefig(out_png, dpi=110)
+    return fig
+
+
+def sample_marginals(summary: dict, out_png: str | Path):
+    """A random-sample sweep's per-axis marginals (``sweep.json``'s ``estimates``): for every axis, the
+    fraction of the samples in each bin that have each kind, with the overall fraction and its 95%
+    interval in the title. Returns the Figure."""
+    from matplotlib.figure import Figure
+
+    est = summary["estimates"]
+    names = list(est["first"]["marginals"])
+    cols = min(4, len(names))
+    rows = -(-len(names) // cols)
+    fig = Figure(figsize=(3.2 * cols, 2.4 * rows + 0.6))
+    axs = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    for ax, name in zip(axs, names):
+        for kind, color in (("first", "tab:blue"), ("second", "tab:orange")):
+            m = est[kind]["marginals"][name]
+            e = np.asarray(m["bin_edges"])
+            if len(e) > 1:
+                ax.step(e[:-1], m["fraction"], where="post", color=color, label=f"{kind} kind")
+        ax.set_title(name, fontsize=9)
+        ax.set_ylim(bottom=0)
+    for ax in axs[len(names) :]:
+        ax.set_visible(False)
+    axs[0].legend(fontsize=7)
+    f, s2 = est["first"], est["second"]
+    fig.suptitle(
+        f"fraction with the first kind {f['fraction']:.3%} [{f['ci95'][0]:.3%}, {f['ci95'][1]:.3%}], second "
+        f"{s2['fraction']:.3%} [{s2['ci95'][0]:.3%}, {s2['ci95'][1]:.3%}] (95%)",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    fig.savefig(out_png, dpi=110)
+    return fig
+
+
 def marginals(npz_path: str | Path, out_png: str | Path) -> None:
     """For each axis of a grid sweep: the fraction of placements with each kind of AFC at each value of
     that axis (all other axes free), one panel per axis."""

@@ -103,6 +103,68 @@ def run_sweep(
         return _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler)
 
 
+def _wilson(k: int, n: int, z: float = 1.96) -> list[float]:
+    """95% Wilson score interval of a binomial fraction k / n."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return [float(max(0.0, centre - half)), float(min(1.0, centre + half))]
+
+
+def _estimates(arrays: dict, axes, bins: int = 12) -> dict:
+    """For a random-sample sweep: the fraction of placements with each kind (95% Wilson interval) and, per
+    axis, the fraction in each of ``bins`` equal bins of its range (its marginal)."""
+    vals = arrays["sample_values"]
+    n = len(vals)
+    out = {}
+    for kind, field in (("first", "first_kind_all"), ("second", "second_kind")):
+        hit = np.asarray(arrays[field], bool).ravel()
+        marg = {}
+        for a, ax in enumerate(axes):
+            v = vals[:, a]
+            edges = np.unique(np.linspace(v.min(), v.max(), bins + 1)) if v.max() > v.min() else np.array([v.min()] * 2)
+            which = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, max(len(edges) - 2, 0))
+            counts = np.bincount(which, minlength=max(len(edges) - 1, 1))
+            holds = np.bincount(which, weights=hit, minlength=max(len(edges) - 1, 1))
+            marg[ax[0]] = {
+                "bin_edges": edges.tolist(),
+                "fraction": np.where(counts > 0, holds / np.maximum(counts, 1), 0.0).round(6).tolist(),
+                "count": counts.tolist(),
+            }
+        out[kind] = {"count": int(hit.sum()), "fraction": float(hit.mean()), "ci95": _wilson(int(hit.sum()), n),
+                     "marginals": marg}  # fmt: skip
+    return out
+
+
+def _tolerances(arrays: dict, axes) -> dict:
+    """Placement tolerance of each kind (``afc_jax._tolerance``): stored as ``tolerance_first`` /
+    ``tolerance_second`` (degrees) when the grid has angle axes; returns the most tolerant placements."""
+    from ._tolerance import ANGLE_KINDS, tolerance
+
+    if not any(a[1] in ANGLE_KINDS and len(a[3]) > 1 for a in axes):
+        return {}
+    out = {}
+    for kind, field in (("first", "first_kind_all"), ("second", "second_kind")):
+        try:
+            tol = tolerance(arrays[field], [(a[1], a[3]) for a in axes])
+        except ValueError:  # unevenly spaced angles
+            return {}
+        arrays[f"tolerance_{kind}"] = tol
+        if not arrays[field].any():
+            out[kind] = None
+            continue
+        best = np.flatnonzero(tol.ravel() == tol.max())
+        pick = best[np.argmax(arrays[f"quality_{kind}"].ravel()[best])]  # the best Q among the most tolerant
+        idx = np.unravel_index(pick, tol.shape)
+        out[kind] = {
+            "tolerance_deg": float(tol.max()),
+            "placement": {a[0]: float(a[3][i]) for a, i in zip(axes, idx)},
+            "quality": float(arrays[f"quality_{kind}"][idx]),
+            "placements_at_this_tolerance": int(len(best)),
+        }
+    return out
+
+
 def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler) -> dict:
     out = store.out
     shape, P = pl.shape, len(pl)
@@ -145,6 +207,11 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     arrays = {key: np.concatenate([parts[k][key] for k, _, _ in ranges]) for key in keys}
     arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}
     arrays.update({f"axis_{a[0]}": a[3] for a in axes})
+    tolerant = _tolerances(arrays, axes) if pl.samples is None else {}
+    estimates = None
+    if pl.samples is not None:
+        arrays["sample_values"] = pl.take(np.arange(P))
+        estimates = _estimates(arrays, axes)
     arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
     atomic_savez(out / "sweep.npz", compressed=True, **arrays)
     if samples_out:
@@ -163,6 +230,8 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
             "second_kind": int(arrays["second_kind"].sum()),
             "undecided": int(arrays["undecided"].sum()),
         },
+        "tolerance": tolerant or None,
+        "estimates": estimates,
         "precision": str(jnp.zeros(()).dtype),
         "jax": jax.__version__,
         "devices": [str(d) for d in jax.devices()],
