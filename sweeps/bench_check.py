@@ -2,7 +2,9 @@
 
 Writes results/bench_check.json. Usage (from the repository root, with the test extra installed):
     python sweeps/bench_check.py [--scenes 20000] [--baseline 400]
-The JSONL file is 2D, three touching discs (random chain), three fingers at random rim points.
+The JSONL file is 2D, three touching discs (random chain), three fingers at random rim points. The check
+runs with ``--no-distance``: verdicts and Q, what the HiGHS loop computes (the distances to AFC cost about
+as much again on these mostly failing scenes).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ def run_check(path: Path, cache_dir: str, out: Path) -> float:
     env = dict(os.environ, AFC_JAX_CACHE_DIR=cache_dir)
     t0 = time.perf_counter()
     with open(out, "w") as f:
-        p = subprocess.run(["afc-jax", "check", "--json", "--quiet", str(path)], stdout=f, env=env)
+        p = subprocess.run(["afc-jax", "check", "--json", "--quiet", "--no-distance", str(path)], stdout=f, env=env)
     dt = time.perf_counter() - t0
     if p.returncode != 0:
         raise SystemExit(f"afc-jax check failed with exit status {p.returncode}")

@@ -155,7 +155,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
         count = len(scenes)
         path = work / "scenes.jsonl"
         path.write_text("".join(json.dumps(s) + "\n" for s in scenes))
-        cmd = ["afc-jax", "check", "--json", "--quiet", str(path)]
+        cmd = ["afc-jax", "check", "--json", "--quiet", "--no-distance", str(path)]  # verdicts and Q, as HiGHS
         cold = run(cmd, cache)
         with open(work / "out.jsonl", "w") as f:
             warm = run(cmd, cache, stdout=f)
