@@ -60,42 +60,47 @@ def reduce_grid(data, kind: str, at: dict | None = None, field: str = "quality")
     return Q, axes, ", ".join(reversed(how))
 
 
+def _grid_map(npz_path, kind, at, field, draw, colour_label: str, title: str, out_png):
+    """The frame shared by the grid pictures: ``field`` of one kind reduced to the first two axes
+    (``reduce_grid``), ``draw(ax, x, y, values)`` returning the colour mesh, labels, title, file."""
+    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
+
+    data = np.load(npz_path)
+    values, axes, how = reduce_grid(data, kind, at, field=field)
+    x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
+    fig = Figure(figsize=(5.5, 4.7))
+    ax = fig.subplots()
+    im = draw(ax, x, y, values)
+    fig.colorbar(im, ax=ax, label=colour_label)
+    ax.set_xlabel(_label(axes[0]))
+    ax.set_ylabel(_label(axes[1]))
+    ax.set_title(title + (f"\n({how})" if how else ""), fontsize=10)
+    fig.tight_layout()
+    if out_png is not None:
+        fig.savefig(out_png, dpi=110)
+    return fig
+
+
 def heatmap(npz_path: str | Path, kind: str, out_png: str | Path | None = None, *, at: dict | None = None):
     """Quality of one kind ("first" or "second") over the first two axes of a grid sweep, with the AFC
     boundary (Q = 0 against Q > 0) drawn in white. Axes beyond the first two are sliced or maximised, see
     ``reduce_grid``; the title says which. A kind that holds nowhere is said so on the picture. Writes
     ``out_png`` when given; returns the matplotlib Figure (displayable in a notebook)."""
-    from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
-    data = np.load(npz_path)
-    Q, axes, how = reduce_grid(data, kind, at)
-    x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
-    fig = Figure(figsize=(5.5, 4.7))
-    ax = fig.subplots()
-    top = float(Q.max()) if Q.max() > 0 else 1.0  # Q >= 0; a kind that holds nowhere gets the colour of 0
-    im = ax.pcolormesh(x, y, Q.T, shading="nearest", cmap="viridis", vmin=0.0, vmax=top)
-    if (Q > 0).any() and (Q == 0).any():
-        ax.contour(x, y, (Q.T > 0).astype(float), levels=[0.5], colors="w", linewidths=1.0)
-    elif not (Q > 0).any():
-        ax.text(
-            0.5,
-            0.5,
-            f"the {kind} kind holds nowhere\nin this sweep",
-            transform=ax.transAxes,
-            ha="center",
-            va="center",
-            color="w",
-            fontsize=12,
-            bbox=dict(facecolor="0.2", alpha=0.7, edgecolor="none"),
-        )
-    fig.colorbar(im, ax=ax, label=f"Q_{kind}  (0: the {kind} kind does not hold)")
-    ax.set_xlabel(_label(axes[0]))
-    ax.set_ylabel(_label(axes[1]))
-    ax.set_title(f"{kind} kind of AFC: quality, white line = boundary" + (f"\n({how})" if how else ""), fontsize=10)
-    fig.tight_layout()
-    if out_png is not None:
-        fig.savefig(out_png, dpi=110)
-    return fig
+    def draw(ax, x, y, Q):
+        top = float(Q.max()) if Q.max() > 0 else 1.0  # Q >= 0; a kind that holds nowhere gets the colour of 0
+        im = ax.pcolormesh(x, y, Q.T, shading="nearest", cmap="viridis", vmin=0.0, vmax=top)
+        if (Q > 0).any() and (Q == 0).any():
+            ax.contour(x, y, (Q.T > 0).astype(float), levels=[0.5], colors="w", linewidths=1.0)
+        elif not (Q > 0).any():
+            ax.text(0.5, 0.5, f"the {kind} kind holds nowhere\nin this sweep", transform=ax.transAxes,
+                    ha="center", va="center", color="w", fontsize=12,
+                    bbox=dict(facecolor="0.2", alpha=0.7, edgecolor="none"))  # fmt: skip
+        return im
+
+    label = f"Q_{kind}  (0: the {kind} kind does not hold)"
+    title = f"{kind} kind of AFC: quality, white line = boundary"
+    return _grid_map(npz_path, kind, at, "quality", draw, label, title, out_png)
 
 
 def margin_map(npz_path: str | Path, kind: str, out_png: str | Path | None = None, *, at: dict | None = None):
@@ -103,51 +108,34 @@ def margin_map(npz_path: str | Path, kind: str, out_png: str | Path | None = Non
     unit-free Q where the kind holds, minus the distance to AFC where it fails), in a diverging colour map
     centred on 0, the AFC boundary (margin 0) drawn in black. Returns the Figure."""
     from matplotlib.colors import TwoSlopeNorm
-    from matplotlib.figure import Figure
 
-    data = np.load(npz_path)
-    Mg, axes, how = reduce_grid(data, kind, at, field="margin")
-    x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
-    fig = Figure(figsize=(5.5, 4.7))
-    ax = fig.subplots()
-    lo, hi = min(float(Mg.min()), -1e-12), max(float(Mg.max()), 1e-12)
-    im = ax.pcolormesh(x, y, Mg.T, shading="nearest", cmap="RdBu", norm=TwoSlopeNorm(0.0, lo, hi))
-    if (Mg > 0).any() and (Mg <= 0).any():
-        ax.contour(x, y, (Mg.T > 0).astype(float), levels=[0.5], colors="k", linewidths=1.0)
-    fig.colorbar(im, ax=ax, label=f"margin_{kind}: unit-free Q (> 0) or minus the distance to AFC (< 0)")
-    ax.set_xlabel(_label(axes[0]))
-    ax.set_ylabel(_label(axes[1]))
-    ax.set_title(f"{kind} kind: signed margin, black line = AFC boundary" + (f"\n({how})" if how else ""), fontsize=10)
-    fig.tight_layout()
-    if out_png is not None:
-        fig.savefig(out_png, dpi=110)
-    return fig
+    def draw(ax, x, y, Mg):
+        lo, hi = min(float(Mg.min()), -1e-12), max(float(Mg.max()), 1e-12)
+        im = ax.pcolormesh(x, y, Mg.T, shading="nearest", cmap="RdBu", norm=TwoSlopeNorm(0.0, lo, hi))
+        if (Mg > 0).any() and (Mg <= 0).any():
+            ax.contour(x, y, (Mg.T > 0).astype(float), levels=[0.5], colors="k", linewidths=1.0)
+        return im
+
+    label = f"margin_{kind}: unit-free Q (> 0) or minus the distance to AFC (< 0)"
+    title = f"{kind} kind: signed margin, black line = AFC boundary"
+    return _grid_map(npz_path, kind, at, "margin", draw, label, title, out_png)
 
 
 def tolerance_map(npz_path: str | Path, kind: str, out_png: str | Path | None = None, *, at: dict | None = None):
     """Placement tolerance of one kind (degrees: the largest change of every finger angle that keeps the
     kind, ``afc_jax._tolerance``) over the first two axes of a grid sweep, the most tolerant placement
     marked. Returns the Figure."""
-    from matplotlib.figure import Figure
 
-    data = np.load(npz_path)
-    T, axes, how = reduce_grid(data, kind, at, field="tolerance")
-    x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
-    fig = Figure(figsize=(5.5, 4.7))
-    ax = fig.subplots()
-    im = ax.pcolormesh(x, y, T.T, shading="nearest", cmap="magma", vmin=0.0, vmax=max(float(T.max()), 1e-12))
-    if T.max() > 0:
-        i, j = np.unravel_index(int(np.argmax(T)), T.shape)
-        ax.plot(x[i], y[j], "c*", ms=12, label=f"most tolerant: +-{T.max():g} deg")
-        ax.legend(loc="upper right", fontsize=8)
-    fig.colorbar(im, ax=ax, label=f"tolerance of the {kind} kind (deg; 0: it fails)")
-    ax.set_xlabel(_label(axes[0]))
-    ax.set_ylabel(_label(axes[1]))
-    ax.set_title(f"{kind} kind: placement tolerance" + (f"\n({how})" if how else ""), fontsize=10)
-    fig.tight_layout()
-    if out_png is not None:
-        fig.savefig(out_png, dpi=110)
-    return fig
+    def draw(ax, x, y, T):
+        im = ax.pcolormesh(x, y, T.T, shading="nearest", cmap="magma", vmin=0.0, vmax=max(float(T.max()), 1e-12))
+        if T.max() > 0:
+            i, j = np.unravel_index(int(np.argmax(T)), T.shape)
+            ax.plot(x[i], y[j], "c*", ms=12, label=f"most tolerant: +-{T.max():g} deg")
+            ax.legend(loc="upper right", fontsize=8)
+        return im
+
+    label = f"tolerance of the {kind} kind (deg; 0: it fails)"
+    return _grid_map(npz_path, kind, at, "tolerance", draw, label, f"{kind} kind: placement tolerance", out_png)
 
 
 def sample_marginals(summary: dict, out_png: str | Path):

@@ -97,16 +97,14 @@ def stacked_boxes():
     }
 
 
-def cylinder_on_box():
-    """A can (cylinder r 0.3, h 1) standing on a 2 x 2 x 0.5 box."""
+def on_a_box(name: str, top: dict, box_height: float = 0.5) -> dict:
+    """``top`` (an object) resting on a 2 x 2 x ``box_height`` box: two fingers on the box's sides, one
+    under it, one on top of ``top``."""
     return {
         "dim": 3,
         "friction_edges": 8,
-        "name": "a cylinder standing on a box",
-        "objects": [
-            {"shape": {"type": "box", "size": [2, 2, 0.5]}, "position": [0, 0, 0], "density": 1.0},
-            {"shape": {"type": "cylinder", "radius": 0.3, "height": 1.0}, "position": [0, 0, 0.75], "density": 1.0},
-        ],
+        "name": name,
+        "objects": [{"shape": {"type": "box", "size": [2, 2, box_height]}, "position": [0, 0, 0], "density": 1.0}, top],
         "object_contacts": "auto",
         "contact_mu": 0.5,
         "fingers": [
@@ -116,27 +114,18 @@ def cylinder_on_box():
             {"object": 1, "direction": [0, 0, 1], "mu": 0.5},
         ],
     }
+
+
+def cylinder_on_box():
+    """A can (cylinder r 0.3, h 1) standing on a 2 x 2 x 0.5 box."""
+    can = {"shape": {"type": "cylinder", "radius": 0.3, "height": 1.0}, "position": [0, 0, 0.75], "density": 1.0}
+    return on_a_box("a cylinder standing on a box", can)
 
 
 def nut_on_box():
     """A hexagonal nut (the triangle mesh meshes/hex_nut.obj) lying on a box."""
-    return {
-        "dim": 3,
-        "friction_edges": 8,
-        "name": "a mesh object (hexagonal prism) on a box",
-        "objects": [
-            {"shape": {"type": "box", "size": [2, 2, 0.5]}, "position": [0, 0, 0], "density": 1.0},
-            {"shape": {"type": "mesh", "file": "meshes/hex_nut.obj"}, "density": 1.0},
-        ],
-        "object_contacts": "auto",
-        "contact_mu": 0.5,
-        "fingers": [
-            {"object": 0, "direction": [1, 0, -0.2], "mu": 0.5},
-            {"object": 0, "direction": [-1, 0, -0.2], "mu": 0.5},
-            {"object": 0, "direction": [0, 0, -1], "mu": 0.5},
-            {"object": 1, "direction": [0, 0, 1], "mu": 0.5},
-        ],
-    }
+    nut = {"shape": {"type": "mesh", "file": "meshes/hex_nut.obj"}, "density": 1.0}
+    return on_a_box("a mesh object (hexagonal prism) on a box", nut)
 
 
 def write_nut_mesh(path: Path) -> None:
