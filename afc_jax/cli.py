@@ -139,6 +139,7 @@ def cmd_sweep(args) -> int:
             progress=bar.update if bar else None,
             scheduler=args.scheduler,
             confirm=args.yes,
+            adaptive=args.adaptive,
         )
     except (SpecError, StoreBusy, RuntimeError, OSError) as e:
         print(f"afc-jax sweep: {e}", file=sys.stderr)
@@ -369,6 +370,11 @@ def _parser() -> argparse.ArgumentParser:
         help="run the chunks on a Dask distributed cluster (e.g. tcp://host:8786); DIR must be shared",
     )
     p.add_argument("--yes", action="store_true", help="run a sweep beyond the size limit (10^8 placements, 20 GB)")
+    p.add_argument(
+        "--adaptive",
+        action="store_true",
+        help="grids: solve a coarse sub-grid and refine only the cells whose corners disagree (in this process)",
+    )
     p.add_argument(
         "--margin",
         action="store_true",

@@ -76,13 +76,15 @@ def run_sweep(
     progress=None,
     scheduler=None,
     confirm: bool = False,
+    adaptive: bool = False,
 ) -> dict:
     """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``.
     ``samples_out`` placements (0 for none) are written to ``out/samples.jsonl`` as full scenes.
     ``scheduler``: a Dask scheduler address (or ``distributed.Client``): the missing chunks run as tasks on
     its workers, which must see ``out`` at the same path (see ``afc_jax.distributed``).
     One process writes a folder at a time (a second one gets :class:`afc_jax._store.StoreBusy`); sweeps
-    beyond :data:`LIMIT_PLACEMENTS` need ``confirm=True``."""
+    beyond :data:`LIMIT_PLACEMENTS` need ``confirm=True``. ``adaptive``: refine a coarse sub-grid only where
+    its cells disagree (``afc_jax._adaptive``; grids only, in this process, no chunk files)."""
     if isinstance(spec, dict) and isinstance(spec.get("scene"), Scene):
         spec = {**spec, "scene": spec["scene"].to_json()}
     if not (isinstance(memory_mb, (int, float)) and memory_mb > 0):
@@ -94,6 +96,10 @@ def run_sweep(
     P = len(pl)
     check_size(scene, P, confirm)
     out = Path(out)
+    if adaptive:
+        if samples is not None:
+            raise SpecError("adaptive: refines a grid; a spec with \"samples\" has none")
+        return _run_adaptive(spec, out, scene, geo, axes, pl, min(chunk_size(scene, memory_mb), P), samples_out)
     with SweepStore(out, _spec_hash(spec)) as store:
         try:
             size = store.resume_chunking(min(chunk_size(scene, memory_mb), P))
@@ -163,6 +169,50 @@ def _tolerances(arrays: dict, axes) -> dict:
             "placements_at_this_tolerance": int(len(best)),
         }
     return out
+
+
+def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out) -> dict:
+    from ._adaptive import coarse_step, run_adaptive
+
+    out.mkdir(parents=True, exist_ok=True)
+    base = base_batch(scene, geo)
+    static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
+    t0 = time.perf_counter()
+    arrays, solved = run_adaptive(base, geo, static_axes, pl, size)
+    elapsed = time.perf_counter() - t0
+    arrays = dict(arrays)
+    arrays["evaluated"] = solved
+    arrays.update({f"axis_{a[0]}": a[3] for a in axes})
+    tolerant = _tolerances(arrays, axes)
+    arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
+    atomic_savez(out / "sweep.npz", compressed=True, **arrays)
+    atomic_write_text(out / "spec.json", json.dumps(spec, indent=1) + "\n")
+    if samples_out:
+        write_samples(out, scene, base, geo, static_axes, pl, pl.shape, arrays, samples_out)
+    P = len(pl)
+    summary = {
+        "spec": spec,
+        "placements": P,
+        "shape": list(pl.shape),
+        "adaptive": {"coarse_step": coarse_step(pl.shape), "evaluated": int(solved.sum()),
+                     "evaluated_fraction": round(float(solved.mean()), 6)},  # fmt: skip
+        "evaluated": int(solved.sum()),
+        "computed_now": int(solved.sum()),
+        "resumed_from_disk": 0,
+        "seconds_this_run": round(elapsed, 3),
+        "placements_per_s_this_run": round(int(solved.sum()) / elapsed, 1) if elapsed > 0 else None,
+        "counts": {
+            "first_kind": int(arrays["first_kind_all"].sum()),
+            "second_kind": int(arrays["second_kind"].sum()),
+            "undecided": int(arrays["undecided"].sum()),
+        },
+        "tolerance": tolerant or None,
+        "precision": str(jnp.zeros(()).dtype),
+        "jax": jax.__version__,
+        "devices": [str(d) for d in jax.devices()],
+    }
+    atomic_write_text(out / "sweep.json", json.dumps(summary, indent=1) + "\n")
+    return summary
 
 
 def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler) -> dict:
