@@ -74,7 +74,7 @@ def test_no_import_cycle():
 
 IMPORT_NAME = {"jax": "jax", "numpy": "numpy", "matplotlib": "matplotlib", "equinox": "equinox",
                "jaxtyping": "jaxtyping", "tqdm": "tqdm", "orjson": "orjson", "optax": "optax", "mujoco": "mujoco",
-               "dask": "distributed"}
+               "dask": "distributed", "shapely": "shapely", "trimesh": "trimesh", "scipy": "scipy"}
 
 
 def test_every_dependency_is_imported():
@@ -82,6 +82,7 @@ def test_every_dependency_is_imported():
     declared = [re.split(r"[<>=\[ ]", d)[0] for d in meta["dependencies"]]
     declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["mujoco"]]
     declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["cluster"]]
+    declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["shapes"]]
     used = set()
     for p in PKG.rglob("*.py"):
         for node in ast.walk(ast.parse(p.read_text())):
