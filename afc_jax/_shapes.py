@@ -10,6 +10,7 @@ padded arrays of :class:`afc_jax._surface.Surfaces`. Host side (numpy); triangle
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -460,15 +461,10 @@ def surfaces(shapes, dim: int, sites: int = 1, seed: int = 0) -> _surface.Surfac
     )
     if sites > 1:
         pts = [s.sites(sites, seed) for s in shapes]
-        surf = _surface.Surfaces(**{**vars_of(surf), "sites": np.stack([a for a, _ in pts]),
-                                    "site_normals": np.stack([b for _, b in pts])})  # fmt: skip
+        surf = dataclasses.replace(
+            surf, sites=np.stack([a for a, _ in pts]), site_normals=np.stack([b for _, b in pts])
+        )
     return surf
-
-
-def vars_of(module) -> dict:
-    import dataclasses
-
-    return {f.name: getattr(module, f.name) for f in dataclasses.fields(module)}
 
 
 def round_shape(dim: int, centre, radius: float) -> Shape:
