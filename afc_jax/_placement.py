@@ -51,6 +51,7 @@ class Geometry(eqx.Module):
     table_mask: Bool[ArrayLike, "V C"]
     table_axis: int = eqx.field(static=True, default=-1)  # which axis the table follows; -1: none
     margins: bool = eqx.field(static=True, default=False)  # also compute the signed margins (spec "margin")
+    round_only: bool = eqx.field(static=True, default=False)  # every object a disc/sphere about its mass centre
 
 
 def _unit_rows(x):
@@ -108,6 +109,9 @@ def place(base: SceneBatch, geo: Geometry, axes: tuple, v) -> SceneBatch:
             p, n = _surface.perimeter_point(surf, o, how["finger_perimeter"])
         elif "finger_site" in how:
             p, n = _surface.site(surf, o, how["finger_site"])
+        elif geo.round_only:  # the ray from the centre of a disc or sphere: the rim point (fast path)
+            u = _direction(base, f, how)
+            p, n = base.positions[o] + surf.radius[o] * u, -u
         else:
             u = _direction(base, f, how)
             p, n = _surface.ray_exit(surf, o, base.positions[o], u)

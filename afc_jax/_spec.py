@@ -185,7 +185,13 @@ def _geometry(scene, axes_in, axes, raw: dict):
         if len(moving) > 1:
             raise SpecError(f"axes[{moving[1]}]: one object_position axis at most when objects with shapes move")
         table = _contact_table(scene, shapes, axes, moving[0], raw)
-    return Geometry(surfaces=surf, table_axis=moving[0] if shaped else -1, **table)
+    from ._shapes import ROUND
+
+    round_only = all(
+        s is not None and s.kind == ROUND and np.allclose(s.centre, scene.positions[i], rtol=0, atol=0)
+        for i, s in enumerate(shapes)
+    )
+    return Geometry(surfaces=surf, table_axis=moving[0] if shaped else -1, round_only=round_only, **table)
 
 
 def _touches_shaped(scene, shapes, i: int) -> bool:

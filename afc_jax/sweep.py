@@ -189,30 +189,10 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out) -> d
     atomic_write_text(out / "spec.json", json.dumps(spec, indent=1) + "\n")
     if samples_out:
         write_samples(out, scene, base, geo, static_axes, pl, pl.shape, arrays, samples_out)
-    P = len(pl)
-    summary = {
-        "spec": spec,
-        "placements": P,
-        "shape": list(pl.shape),
-        "adaptive": {"coarse_step": coarse_step(pl.shape), "evaluated": int(solved.sum()),
-                     "evaluated_fraction": round(float(solved.mean()), 6)},  # fmt: skip
-        "evaluated": int(solved.sum()),
-        "computed_now": int(solved.sum()),
-        "resumed_from_disk": 0,
-        "seconds_this_run": round(elapsed, 3),
-        "placements_per_s_this_run": round(int(solved.sum()) / elapsed, 1) if elapsed > 0 else None,
-        "counts": {
-            "first_kind": int(arrays["first_kind_all"].sum()),
-            "second_kind": int(arrays["second_kind"].sum()),
-            "undecided": int(arrays["undecided"].sum()),
-        },
-        "tolerance": tolerant or None,
-        "precision": str(jnp.zeros(()).dtype),
-        "jax": jax.__version__,
-        "devices": [str(d) for d in jax.devices()],
-    }
-    atomic_write_text(out / "sweep.json", json.dumps(summary, indent=1) + "\n")
-    return summary
+    n = int(solved.sum())
+    extra = {"adaptive": {"coarse_step": coarse_step(pl.shape), "evaluated": n,
+                          "evaluated_fraction": round(float(solved.mean()), 6)}, "evaluated": n}  # fmt: skip
+    return _write_summary(out, spec, pl, arrays, n, elapsed, tolerant, extra)
 
 
 def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler) -> dict:
@@ -266,13 +246,23 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     atomic_savez(out / "sweep.npz", compressed=True, **arrays)
     if samples_out:
         write_samples(out, scene, base, geo, static_axes, pl, shape, arrays, samples_out)
+    extra = {
+        "chunk": size,
+        "estimates": estimates,
+        "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler", scheduler)),
+    }
+    return _write_summary(out, spec, pl, arrays, computed, elapsed, tolerant, extra)
+
+
+def _write_summary(out: Path, spec, pl, arrays, computed: int, elapsed: float, tolerant, extra: dict) -> dict:
+    """``out/sweep.json``: the spec, sizes, timings, counts, tolerance and run facts, plus ``extra``."""
+    P = len(pl)
     summary = {
         "spec": spec,
         "placements": P,
-        "shape": list(shape),
-        "chunk": size,
+        "shape": list(pl.shape),
         "computed_now": computed,
-        "resumed_from_disk": P - computed,
+        "resumed_from_disk": P - computed if "adaptive" not in extra else 0,
         "seconds_this_run": round(elapsed, 3),
         "placements_per_s_this_run": round(computed / elapsed, 1) if computed and elapsed > 0 else None,
         "counts": {
@@ -281,11 +271,10 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
             "undecided": int(arrays["undecided"].sum()),
         },
         "tolerance": tolerant or None,
-        "estimates": estimates,
         "precision": str(jnp.zeros(()).dtype),
         "jax": jax.__version__,
         "devices": [str(d) for d in jax.devices()],
-        "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler", scheduler)),
+        **extra,
     }
     atomic_write_text(out / "sweep.json", json.dumps(summary, indent=1) + "\n")
     return summary
