@@ -104,9 +104,9 @@ class Analyser:
         self.scenes.append(scene)
         return len(self.scenes) - 1
 
-    def _solve(self, idx: list[int], out: list, careful: bool) -> list[int]:
-        """Answer ``scenes[idx]`` into ``out``; return the indices with an unfinished program."""
-        unconverged = []
+    def _batches(self, idx: list[int]):
+        """``(part, batch)`` for ``scenes[idx]``: grouped by padded shape, in chunks padded (with their first
+        scene) to a power of two so that each shape compiles once."""
         for (dim, h, M, F, C), members in group([self.scenes[k] for k in idx]).items():
             members = [idx[j] for j in members]
             per = program_bytes(dim, M, F, C, h)
@@ -115,15 +115,21 @@ class Analyser:
                 part = members[start : start + step]
                 chunk = [self.scenes[k] for k in part]
                 chunk += [chunk[0]] * (_chunk_size(len(part), step, per) - len(part))  # same shape
-                res = jax.device_get(analyse_batch(pack(chunk, M=M, F=F, C=C), careful=careful))
-                for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
-                    if out[k] is not None and row["undecided"] >= out[k]["undecided"]:
-                        continue  # a careful re-run that did no better keeps the first answer
-                    out[k] = row
-                    if row["undecided"]:
-                        unconverged.append(k)
-                if self.progress is not None and not careful:
-                    self.progress(len(part))
+                yield part, pack(chunk, M=M, F=F, C=C)
+
+    def _solve(self, idx: list[int], out: list, careful: bool) -> list[int]:
+        """Answer ``scenes[idx]`` into ``out``; return the indices with an unfinished program."""
+        unconverged = []
+        for part, batch in self._batches(idx):
+            res = jax.device_get(analyse_batch(batch, careful=careful))
+            for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
+                if out[k] is not None and row["undecided"] >= out[k]["undecided"]:
+                    continue  # a careful re-run that did no better keeps the first answer
+                out[k] = row
+                if row["undecided"]:
+                    unconverged.append(k)
+            if self.progress is not None and not careful:
+                self.progress(len(part))
         return unconverged
 
     def _distances(self, out: list[dict]) -> None:
@@ -132,33 +138,26 @@ class Analyser:
             row["distance_first_per_object"] = [0.0] * len(row["first_per_object"])
             row["distance_first"] = row["distance_second"] = 0.0
         idx = [k for k, row in enumerate(out) if not (row["first_kind"] and row["second_kind"])]
-        for (dim, h, M, F, C), members in group([self.scenes[k] for k in idx]).items():
-            members = [idx[j] for j in members]
-            step = _chunk_size(len(members), self.chunk_scenes, program_bytes(dim, M, F, C, h))
-            for start in range(0, len(members), step):
-                part = members[start : start + step]
-                chunk = [self.scenes[k] for k in part]
-                chunk += [chunk[0]] * (_chunk_size(len(part), step) - len(part))
-                batch = pack(chunk, M=M, F=F, C=C)
-                d = jax.device_get(_distance_batch(batch, False))
-                if not np.all(d.converged[: len(part)]):
-                    again = jax.device_get(_distance_batch(batch, True))
-                    d = jax.tree_util.tree_map(
-                        lambda a, b: np.where(np.reshape(d.converged, (-1,) + (1,) * (a.ndim - 1)), a, b), d, again
-                    )
-                for b, k in enumerate(part):
-                    row, m = out[k], self.scenes[k].m
-                    if not d.converged[b]:  # still unfinished: no distance rather than a wrong one
-                        row["distance_first"] = row["distance_second"] = None
-                        row["distance_first_per_object"] = [None] * m
-                        continue
-                    # the LP verdict is the truth: where a kind holds its distance is 0 (D itself is below
-                    # 1e-6 there, docs/model.md)
-                    per = np.where(row["first_per_object"], 0.0, np.asarray(d.first_per_object[b, :m]))
-                    row["distance_first_per_object"] = per.tolist()
-                    row["distance_first_raw"], row["distance_second_raw"] = float(d.first[b]), float(d.second[b])
-                    row["distance_first"] = 0.0 if row["first_kind"] else float(d.first[b])
-                    row["distance_second"] = 0.0 if row["second_kind"] else float(d.second[b])
+        for part, batch in self._batches(idx):
+            d = jax.device_get(_distance_batch(batch, False))
+            if not np.all(d.converged[: len(part)]):
+                again = jax.device_get(_distance_batch(batch, True))
+                d = jax.tree_util.tree_map(
+                    lambda a, b: np.where(np.reshape(d.converged, (-1,) + (1,) * (a.ndim - 1)), a, b), d, again
+                )
+            for b, k in enumerate(part):
+                row, m = out[k], self.scenes[k].m
+                if not d.converged[b]:  # still unfinished: no distance rather than a wrong one
+                    row["distance_first"] = row["distance_second"] = None
+                    row["distance_first_per_object"] = [None] * m
+                    continue
+                # the LP verdict is the truth: where a kind holds its distance is 0 (D itself is below
+                # 1e-6 there, docs/model.md)
+                per = np.where(row["first_per_object"], 0.0, np.asarray(d.first_per_object[b, :m]))
+                row["distance_first_per_object"] = per.tolist()
+                row["distance_first_raw"], row["distance_second_raw"] = float(d.first[b]), float(d.second[b])
+                row["distance_first"] = 0.0 if row["first_kind"] else float(d.first[b])
+                row["distance_second"] = 0.0 if row["second_kind"] else float(d.second[b])
 
     @float64
     def finish(self) -> list[dict]:
