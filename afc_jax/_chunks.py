@@ -10,12 +10,13 @@ import jax
 import numpy as np
 
 from . import distributed
+from ._adaptive import Subset
 from ._config import float64
 from ._placement import place_all as _place_all
 from ._placement import solve_placements as _solve_chunk_impl
 from ._placement import base_batch
 from ._scene import unpack
-from ._spec import Placements, load_spec
+from ._spec import Placements, load_spec, sampling_of
 from ._store import atomic_write_text
 
 RESULTS = ("first_kind", "first_kind_all", "second_kind", "quality_first", "quality_second", "undecided")
@@ -88,13 +89,15 @@ def _compute_chunk(base, geo, static_axes, pl: Placements, start: int, size: int
 
 
 @float64
-def recompute_chunk(spec: dict, k: int, size: int) -> dict:
-    """Chunk ``k`` of a sweep with chunks of ``size`` placements, computed afresh (to check files on disk)."""
+def recompute_chunk(spec: dict, k: int, size: int, flat=None) -> dict:
+    """Chunk ``k`` of a sweep with chunks of ``size`` placements, computed afresh (to check files on disk, or
+    as a Dask task); with ``flat``, the placements at those flat grid indices (a chunk of an adaptive level)."""
     scene, geo, axes, samples, seed = load_spec(spec)
     base = base_batch(scene, geo)
-    return _compute_chunk(
-        base, geo, tuple((kind, i, d) for _, kind, i, _, d in axes), Placements(axes, samples, seed), k * size, size
-    )
+    pl, start = Placements(axes, samples, seed, sampling_of(spec)), k * size
+    if flat is not None:
+        pl, start = Subset(pl, flat), 0
+    return _compute_chunk(base, geo, tuple((kind, i, d) for _, kind, i, _, d in axes), pl, start, size)
 
 
 # A sweep beyond these is refused unless the caller says yes (``confirm=True``; the CLI's ``--yes``).

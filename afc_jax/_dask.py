@@ -7,32 +7,55 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from ._chunks import recompute_chunk, results
 from ._config import enable_compilation_cache
 from ._spec import _spec_hash, count_placements, load_spec
 from ._store import SweepStore
 
 
-def _dask_task(spec: dict, out: str, k: int, size: int) -> int:
+def _dask_task(spec: dict, out: str, k: int, size: int, digest: str | None = None, part: str | None = None,
+               flat=None) -> int:
     """One chunk on a worker: skip it if a verified file is on disk, else compute and write it (the driver
-    holds the folder's lock; each worker writes only its own chunks). Returns placements done."""
+    holds the folder's lock; each worker writes only its own chunks). With ``part`` and ``flat``: chunk k of
+    an adaptive sweep's level (the placements at those flat indices). Returns placements done."""
     enable_compilation_cache()  # a restarted worker reuses the compiled solver
     _, geo, axes, samples, _ = load_spec(spec)
-    P = count_placements(axes, samples)
-    start, stop = k * size, min((k + 1) * size, P)
-    store = SweepStore(out, _spec_hash(spec))
-    if store.read_chunk(k, start, stop, results(geo)) is not None:
+    store = SweepStore(out, digest or _spec_hash(spec))
+    keys = results(geo)
+    if part is not None:
+        store, keys = store.part(part), keys + ("flat",)
+        start, stop = k * size, k * size + len(flat)
+    else:
+        P = count_placements(axes, samples)
+        start, stop = k * size, min((k + 1) * size, P)
+    got = store.read_chunk(k, start, stop, keys)
+    if got is not None and (flat is None or np.array_equal(got["flat"], flat)):
         return 0
-    res = recompute_chunk(spec, k, size)
+    res = recompute_chunk(spec, k, size, flat)
+    if flat is not None:
+        res["flat"] = np.asarray(flat, np.int64)
     store.write_chunk(k, start, stop, res)
     return int(len(res["undecided"]))
 
 
 def run_chunks_on_dask(
-    address, spec: dict, out: Path, size: int, missing: list[int], progress=None, retries: int = 3
+    address,
+    spec: dict,
+    out: Path,
+    size: int,
+    missing: list[int],
+    progress=None,
+    retries: int = 3,
+    *,
+    digest: str | None = None,
+    part: str | None = None,
+    flats: dict | None = None,
 ) -> int:
     """Run the ``missing`` chunks as tasks on the Dask scheduler at ``address`` (a string such as
-    ``tcp://host:8786``, or a ``distributed.Client``). Returns the placements computed by this run."""
+    ``tcp://host:8786``, or a ``distributed.Client``). Returns the placements computed by this run. For an
+    adaptive level: its store ``part`` and ``flats`` (chunk -> flat indices), with the sweep's ``digest``."""
     try:
         from distributed import Client, as_completed
     except ImportError as e:  # pragma: no cover - the extra is not installed
@@ -49,7 +72,10 @@ def run_chunks_on_dask(
                 str(out),
                 k,
                 size,
-                key=f"afc-chunk-{k}-{out.name}-{os.getpid()}",
+                digest,
+                part,
+                None if flats is None else flats[k],
+                key=f"afc-chunk-{part or ''}-{k}-{out.name}-{os.getpid()}",
                 retries=retries,
                 pure=False,
             )

@@ -18,7 +18,9 @@ class SpecError(ValueError):
     """A sweep spec is invalid; the message names the field."""
 
 
-SPEC_KEYS = ("scene", "axes", "samples", "seed", "margin", "name", "comment")
+SPEC_KEYS = ("scene", "axes", "samples", "seed", "sampling", "margin", "name", "comment")
+SAMPLINGS = ("random", "sobol")
+SOBOL_REPLICATES = 8  # independent scrambles of a Sobol sample: the spread of their fractions gives the CI
 AXIS_KEYS = ("name", "kind", "finger", "object", "direction", "values", "sites")
 MAX_TABLE_VALUES = 10_000  # values of an object_position axis on shaped objects (contacts made per value)
 DEFAULT_SITES = 256
@@ -140,6 +142,7 @@ def load_spec(spec: dict, base_dir=None):
     if samples is not None:
         samples = _int(samples, "samples", low=1)
     seed = _int(spec.get("seed", 0), "seed", low=0)
+    sampling_of(spec)
     raw = spec["scene"].get("scene", spec["scene"]) if isinstance(spec["scene"], dict) else {}
     margins = spec.get("margin", False)
     if not isinstance(margins, bool):
@@ -248,18 +251,59 @@ def _contact_table(scene, shapes, axes, k: int, raw: dict) -> dict:
                 table_mu=mu, table_mask=mask)  # fmt: skip
 
 
-def placements(axes, samples, seed) -> tuple[np.ndarray, tuple[int, ...]]:
+def sampling_of(spec: dict) -> str:
+    """The spec's ``"sampling"`` (``"random"``, the default, or ``"sobol"``: scrambled Sobol points in
+    :data:`SOBOL_REPLICATES` independent replicates, scipy's ``scipy.stats.qmc``), validated."""
+    sampling = spec.get("sampling", "random")
+    if sampling not in SAMPLINGS:
+        raise SpecError(f"sampling: must be one of {', '.join(SAMPLINGS)}, got {sampling!r}")
+    if sampling == "sobol":
+        if spec.get("samples") is None:
+            raise SpecError('sampling: "sobol" draws "samples" placements; the spec has no "samples"')
+        try:
+            import scipy.stats.qmc  # noqa: F401
+        except ImportError:
+            raise SpecError("sampling: \"sobol\" needs scipy: pip install 'afc-jax[sampling]'") from None
+    return sampling
+
+
+def _unit_sample(d: int, samples: int, seed: int, sampling: str) -> np.ndarray:
+    """(samples, d) points in [0, 1)^d: seeded uniform, or Sobol replicates interleaved (sample k is point
+    k // R of replicate k % R, so every prefix holds all replicates)."""
+    if sampling == "random":
+        return np.random.default_rng(seed).random((samples, d))
+    import warnings
+
+    from scipy.stats import qmc
+
+    R = SOBOL_REPLICATES
+    per = -(-samples // R)
+    out = np.empty((per * R, d))
+    for r, rng in enumerate(np.random.default_rng(seed).spawn(R)):
+        with warnings.catch_warnings():  # the balance warning for sizes that are not powers of two
+            warnings.simplefilter("ignore", UserWarning)
+            out[r::R] = qmc.Sobol(d, scramble=True, seed=rng).random(per)
+    return out[:samples]
+
+
+def placements(axes, samples, seed, sampling: str = "random") -> tuple[np.ndarray, tuple[int, ...]]:
     """All axis-value vectors (P, n_axes) and the result shape (grid shape, or (samples,))."""
     if samples is None:
         shape = tuple(len(a[3]) for a in axes)
         grids = np.meshgrid(*[a[3] for a in axes], indexing="ij")
         return np.stack([g.ravel() for g in grids], axis=1), shape
-    rng = np.random.default_rng(seed)
+    if sampling == "random":  # the draws of earlier versions, kept so that old sweeps resume
+        rng = np.random.default_rng(seed)
+        cols = [rng.choice(vals, samples) if kind == "finger_object" else rng.uniform(vals.min(), vals.max(), samples)
+                for _, kind, _, vals, _ in axes]  # fmt: skip
+        return np.stack(cols, axis=1), (samples,)
+    u = _unit_sample(len(axes), samples, seed, sampling)
     cols = []
-    for _, kind, _, vals, _ in axes:
-        cols.append(
-            rng.choice(vals, samples) if kind == "finger_object" else rng.uniform(vals.min(), vals.max(), samples)
-        )
+    for a, (_, kind, _, vals, _) in enumerate(axes):
+        if kind == "finger_object":
+            cols.append(np.asarray(vals)[np.minimum((u[:, a] * len(vals)).astype(int), len(vals) - 1)])
+        else:
+            cols.append(vals.min() + u[:, a] * (vals.max() - vals.min()))
     return np.stack(cols, axis=1), (samples,)
 
 
@@ -267,8 +311,8 @@ class Placements:
     """The axis-value vectors of a sweep, by flat index, without materialising a grid: ``take(idx)``
     returns (len(idx), n_axes) values. Random samples are drawn once, in full (seeded), on first use."""
 
-    def __init__(self, axes, samples, seed):
-        self.axes, self.samples, self.seed = axes, samples, seed
+    def __init__(self, axes, samples, seed, sampling: str = "random"):
+        self.axes, self.samples, self.seed, self.sampling = axes, samples, seed, sampling
         self.shape = (samples,) if samples is not None else tuple(len(a[3]) for a in axes)
         self._drawn = None
 
@@ -279,7 +323,7 @@ class Placements:
         idx = np.asarray(idx, np.int64)
         if self.samples is not None:
             if self._drawn is None:
-                self._drawn = placements(self.axes, self.samples, self.seed)[0]
+                self._drawn = placements(self.axes, self.samples, self.seed, self.sampling)[0]
             return self._drawn[idx]
         sub = np.unravel_index(idx, self.shape)
         return np.stack([a[3][i] for a, i in zip(self.axes, sub)], axis=1)

@@ -107,7 +107,15 @@ class SweepStore:
 
     # -- the spec stamp
     def chunk_files(self) -> list[Path]:
-        return sorted(self.chunks.glob("chunk_*.npz"))
+        return sorted(self.chunks.rglob("chunk_*.npz"))
+
+    def part(self, name: str) -> SweepStore:
+        """The chunks of one part of the sweep (an adaptive sweep's level) in ``chunks/NAME/``: the same
+        spec hash and checks; the lock stays with this store."""
+        sub = SweepStore(self.out, self.digest)
+        sub.chunks = self.chunks / name
+        sub.chunks.mkdir(parents=True, exist_ok=True)
+        return sub
 
     def resume_chunking(self, size: int) -> int:
         """Check the stamp against this spec; returns the chunk size to use (the one the chunks on disk were

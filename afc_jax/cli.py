@@ -129,7 +129,7 @@ def cmd_sweep(args) -> int:
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
-        bar = tqdm(total=total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
+        bar = tqdm(total=None if args.adaptive else total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
     try:
         summary = run_sweep(
             spec,
@@ -140,6 +140,7 @@ def cmd_sweep(args) -> int:
             scheduler=args.scheduler,
             confirm=args.yes,
             adaptive=args.adaptive,
+            polish=args.adaptive_polish,
         )
     except (SpecError, StoreBusy, RuntimeError, OSError) as e:
         print(f"afc-jax sweep: {e}", file=sys.stderr)
@@ -373,7 +374,15 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--adaptive",
         action="store_true",
-        help="grids: solve a coarse sub-grid and refine only the cells whose corners disagree (in this process)",
+        help="grids: solve a coarse lattice and refine only where neighbouring placements disagree",
+    )
+    p.add_argument(
+        "--adaptive-polish",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --adaptive: N rounds that also solve filled placements next to the boundary (exact boundary, "
+        "about 40%% more placements)",
     )
     p.add_argument(
         "--margin",

@@ -11,7 +11,7 @@ A spec holds a base scene (the scene format; objects need ``radius``) and the ax
 ``values`` is a list or ``{"start", "stop", "num"}`` (``numpy.linspace``; ``"endpoint"`` defaults to false
 for the periodic rim angles and azimuths, true otherwise). The grid is the Cartesian product of the axes;
 ``"samples": N`` draws N seeded random placements instead (each axis uniform over its range, or over its
-list for ``finger_object``).
+list for ``finger_object``; ``"sampling": "sobol"`` for scrambled Sobol points in 8 replicates).
 Axis kinds and what they move: see ``afc_jax._placement`` (``finger_angle``, ``finger_azimuth``,
 ``finger_elevation``, ``finger_object`` take ``"finger"``; ``object_position`` takes ``"object"`` and
 ``"direction"`` and moves the object's fingers and object contacts with it; ``mu`` sets every contact's mu).
@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._adaptive import Subset, coarse_step, periodic_axes, refine
 from ._chunks import RESULTS, _compute_chunk, recompute_chunk, results, write_samples
 from ._config import float64
 from ._placement import base_batch
@@ -46,6 +47,7 @@ from ._spec import (
     estimate,
     load_spec,
     placements,
+    sampling_of,
 )
 from ._store import StoreConflict, SweepStore, atomic_savez, atomic_write_text
 
@@ -77,29 +79,34 @@ def run_sweep(
     scheduler=None,
     confirm: bool = False,
     adaptive: bool = False,
+    polish: int = 0,
 ) -> dict:
     """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``.
     ``samples_out`` placements (0 for none) are written to ``out/samples.jsonl`` as full scenes.
     ``scheduler``: a Dask scheduler address (or ``distributed.Client``): the missing chunks run as tasks on
     its workers, which must see ``out`` at the same path (see ``afc_jax.distributed``).
     One process writes a folder at a time (a second one gets :class:`afc_jax._store.StoreBusy`); sweeps
-    beyond :data:`LIMIT_PLACEMENTS` need ``confirm=True``. ``adaptive``: refine a coarse sub-grid only where
-    its cells disagree (``afc_jax._adaptive``; grids only, in this process, no chunk files)."""
+    beyond :data:`LIMIT_PLACEMENTS` need ``confirm=True``. ``adaptive``: solve a coarse lattice of the grid and
+    refine only where its points disagree (``afc_jax._adaptive``; grids only; resumable and on Dask like a
+    grid sweep), then ``polish`` rounds that solve the filled placements next to the boundary."""
     if isinstance(spec, dict) and isinstance(spec.get("scene"), Scene):
         spec = {**spec, "scene": spec["scene"].to_json()}
     if not (isinstance(memory_mb, (int, float)) and memory_mb > 0):
         raise SpecError(f"memory_mb: must be a positive number, got {memory_mb!r}")
     if type(samples_out) is not int or samples_out < 0:
         raise SpecError(f"samples_out: must be an integer >= 0, got {samples_out!r}")
+    if type(polish) is not int or polish < 0:
+        raise SpecError(f"polish: must be an integer >= 0 (rounds), got {polish!r}")
     scene, geo, axes, samples, seed = load_spec(spec)
-    pl = Placements(axes, samples, seed)
+    pl = Placements(axes, samples, seed, sampling_of(spec))
     P = len(pl)
     check_size(scene, P, confirm)
     out = Path(out)
     if adaptive:
         if samples is not None:
             raise SpecError("adaptive: refines a grid; a spec with \"samples\" has none")
-        return _run_adaptive(spec, out, scene, geo, axes, pl, min(chunk_size(scene, memory_mb), P), samples_out)
+        size = min(chunk_size(scene, memory_mb), P)
+        return _run_adaptive(spec, out, scene, geo, axes, pl, size, samples_out, progress, scheduler, polish)
     with SweepStore(out, _spec_hash(spec)) as store:
         try:
             size = store.resume_chunking(min(chunk_size(scene, memory_mb), P))
@@ -117,11 +124,25 @@ def _wilson(k: int, n: int, z: float = 1.96) -> list[float]:
     return [float(max(0.0, centre - half)), float(min(1.0, centre + half))]
 
 
-def _estimates(arrays: dict, axes, bins: int = 12) -> dict:
-    """For a random-sample sweep: the fraction of placements with each kind (95% Wilson interval) and, per
+def _interval(hit: np.ndarray, sampling: str) -> tuple[list[float], str]:
+    """95% interval of the fraction of ``hit``: Wilson's for random samples; for Sobol samples the Student t
+    interval over the fractions of the independent replicates (Wilson's where they all agree)."""
+    n, k = len(hit), int(hit.sum())
+    if sampling == "sobol":
+        from ._spec import SOBOL_REPLICATES as R
+
+        frac = np.array([hit[r::R].mean() for r in range(R) if len(hit[r::R])])
+        if len(frac) > 1 and frac.std() > 0:
+            half = 2.3646 * frac.std(ddof=1) / np.sqrt(len(frac))  # t(0.975, 7 degrees of freedom)
+            mid = frac.mean()
+            return [float(max(0.0, mid - half)), float(min(1.0, mid + half))], f"t over {len(frac)} Sobol replicates"
+    return _wilson(k, n), "Wilson"
+
+
+def _estimates(arrays: dict, axes, sampling: str = "random", bins: int = 12) -> dict:
+    """For a random-sample sweep: the fraction of placements with each kind (with a 95% interval) and, per
     axis, the fraction in each of ``bins`` equal bins of its range (its marginal)."""
     vals = arrays["sample_values"]
-    n = len(vals)
     out = {}
     for kind, field in (("first", "first_kind_all"), ("second", "second_kind")):
         hit = np.asarray(arrays[field], bool).ravel()
@@ -137,8 +158,10 @@ def _estimates(arrays: dict, axes, bins: int = 12) -> dict:
                 "fraction": np.where(counts > 0, holds / np.maximum(counts, 1), 0.0).round(6).tolist(),
                 "count": counts.tolist(),
             }
-        out[kind] = {"count": int(hit.sum()), "fraction": float(hit.mean()), "ci95": _wilson(int(hit.sum()), n),
+        ci, how = _interval(hit, sampling)
+        out[kind] = {"count": int(hit.sum()), "fraction": float(hit.mean()), "ci95": ci, "ci_method": how,
                      "marginals": marg}  # fmt: skip
+    out["sampling"] = sampling
     return out
 
 
@@ -171,28 +194,77 @@ def _tolerances(arrays: dict, axes) -> dict:
     return out
 
 
-def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out) -> dict:
-    from ._adaptive import coarse_step, run_adaptive
-
-    out.mkdir(parents=True, exist_ok=True)
+def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, progress, scheduler, polish) -> dict:
+    """``--adaptive``: ``afc_jax._adaptive.refine`` over the grid, each level solved in chunks that are stored
+    in ``DIR/chunks/level_LL/`` (resumable), locally or as Dask tasks."""
+    h = coarse_step(pl.shape)
+    digest = _spec_hash({"spec": spec, "adaptive": {"coarse_step": h, "polish": polish}})
+    keys = results(geo)
     base = base_batch(scene, geo)
     static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
-    t0 = time.perf_counter()
-    arrays, solved = run_adaptive(base, geo, static_axes, pl, size)
-    elapsed = time.perf_counter() - t0
-    arrays = dict(arrays)
-    arrays["evaluated"] = solved
-    arrays.update({f"axis_{a[0]}": a[3] for a in axes})
-    tolerant = _tolerances(arrays, axes)
-    arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
-    atomic_savez(out / "sweep.npz", compressed=True, **arrays)
-    atomic_write_text(out / "spec.json", json.dumps(spec, indent=1) + "\n")
-    if samples_out:
-        write_samples(out, scene, base, geo, static_axes, pl, pl.shape, arrays, samples_out)
-    n = int(solved.sum())
-    extra = {"adaptive": {"coarse_step": coarse_step(pl.shape), "evaluated": n,
-                          "evaluated_fraction": round(float(solved.mean()), 6)}, "evaluated": n}  # fmt: skip
-    return _write_summary(out, spec, pl, arrays, n, elapsed, tolerant, extra)
+    levels: list[dict] = []
+    with SweepStore(out, digest) as store:
+        try:
+            size = store.resume_chunking(size)
+        except StoreConflict as e:
+            raise SpecError(str(e)) from None
+        store.write_stamp(spec, size)
+
+        def solve(flat):
+            name = f"level_{len(levels):02d}"
+            part = store.part(name)
+            ranges = [(k, start, min(start + size, len(flat))) for k, start in enumerate(range(0, len(flat), size))]
+            got: dict[int, dict] = {}
+            for k, start, stop in ranges:
+                res = part.read_chunk(k, start, stop, keys + ("flat",))
+                if res is not None and np.array_equal(res["flat"], flat[start:stop]):
+                    got[k] = res
+            missing = [k for k, _, _ in ranges if k not in got]
+            if scheduler is not None and missing:
+                from ._dask import run_chunks_on_dask
+
+                flats = {k: flat[start:stop] for k, start, stop in ranges if k in missing}
+                run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress,
+                                   digest=digest, part=name, flats=flats)  # fmt: skip
+                for k, start, stop in ranges:
+                    if k in missing:
+                        got[k] = part.read_chunk(k, start, stop, keys + ("flat",))
+                        if got[k] is None:
+                            raise RuntimeError(f"{part.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
+            for k, start, stop in ranges:
+                if k not in got:
+                    res = _compute_chunk(base, geo, static_axes, Subset(pl, flat), start, size)
+                    res["flat"] = flat[start:stop]
+                    part.write_chunk(k, start, stop, res)
+                    got[k] = res
+                    if progress:
+                        progress(stop - start)
+            levels.append({"solved": int(len(flat)), "from_disk": int(sum(stop - start for k, start, stop in ranges
+                                                                           if k not in missing))})  # fmt: skip
+            return {key: np.concatenate([got[k][key] for k, _, _ in ranges]) for key in keys}
+
+        t0 = time.perf_counter()
+        arrays, solved = refine(solve, pl.shape, periodic_axes(axes), keys, h, polish)
+        elapsed = time.perf_counter() - t0
+        arrays = dict(arrays)
+        arrays["evaluated"] = solved
+        arrays.update({f"axis_{a[0]}": a[3] for a in axes})
+        tolerant = _tolerances(arrays, axes)
+        arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
+        atomic_savez(out / "sweep.npz", compressed=True, **arrays)
+        if samples_out:
+            write_samples(out, scene, base, geo, static_axes, pl, pl.shape, arrays, samples_out)
+        n = int(solved.sum())
+        from_disk = sum(lv["from_disk"] for lv in levels)
+        extra = {
+            "chunk": size,
+            "adaptive": {"coarse_step": h, "polish_rounds": polish, "evaluated": n,
+                         "evaluated_fraction": round(float(solved.mean()), 6), "levels": levels},
+            "evaluated": n,
+            "resumed_from_disk": from_disk,
+            "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler", scheduler)),
+        }  # fmt: skip
+        return _write_summary(out, spec, pl, arrays, n - from_disk, elapsed, tolerant, extra)
 
 
 def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler) -> dict:
@@ -241,7 +313,7 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     estimates = None
     if pl.samples is not None:
         arrays["sample_values"] = pl.take(np.arange(P))
-        estimates = _estimates(arrays, axes)
+        estimates = _estimates(arrays, axes, pl.sampling)
     arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
     atomic_savez(out / "sweep.npz", compressed=True, **arrays)
     if samples_out:
@@ -262,7 +334,7 @@ def _write_summary(out: Path, spec, pl, arrays, computed: int, elapsed: float, t
         "placements": P,
         "shape": list(pl.shape),
         "computed_now": computed,
-        "resumed_from_disk": P - computed if "adaptive" not in extra else 0,
+        "resumed_from_disk": P - computed,
         "seconds_this_run": round(elapsed, 3),
         "placements_per_s_this_run": round(computed / elapsed, 1) if computed and elapsed > 0 else None,
         "counts": {

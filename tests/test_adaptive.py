@@ -62,3 +62,37 @@ def test_adaptive_case2_equals_the_full_grid(tmp_path):
     assert ad["evaluated"] == a["evaluated"].sum() < 0.1 * full["placements"]
     ev = a["evaluated"]
     assert np.array_equal(a["quality_first"][ev], b["quality_first"][ev])  # solved placements are exact
+
+
+def test_polish_brackets_a_boundary_the_parents_step_over():
+    """A wavy boundary with teeth one step wide: the parent rule fills some tooth tips wrongly; polish
+    rounds solve the filled placements next to the boundary until the map is exact."""
+    shape = (96, 96)
+    wavy = lambda i, j: j < 40 + 3 * (i % 4 == 1) + 10 * np.sin(i / 9.0)  # noqa: E731
+    truth = wavy(*np.indices(shape))
+    solve, calls = synthetic(shape, wavy)
+    out, solved = refine(solve, shape, [False, False], KEYS, h=8)
+    assert not np.array_equal(out["first_kind_all"], truth)  # the teeth fool the parents
+    out, solved = refine(solve, shape, [False, False], KEYS, h=8, polish=20)
+    assert np.array_equal(out["first_kind_all"], truth) and solved.mean() < 0.5
+
+
+def test_adaptive_sweep_resumes_from_its_level_chunks(tmp_path):
+    spec = json.loads(open("sweeps/specs/case2_end_fingers.json").read())
+    for a in spec["axes"]:
+        a["values"]["num"] = 128
+    first = run_sweep(spec, tmp_path / "a", samples_out=0, adaptive=True, memory_mb=2)
+    assert first["resumed_from_disk"] == 0 and first["computed_now"] == first["evaluated"]
+    files = sorted((tmp_path / "a" / "chunks").rglob("chunk_*.npz"))
+    assert len(files) > 3 and len({f.parent.name for f in files}) > 1  # several levels, several chunks
+    lost = files[1::2]
+    for f in lost:
+        f.unlink()
+    ref = dict(np.load(tmp_path / "a" / "sweep.npz"))
+    again = run_sweep(spec, tmp_path / "a", samples_out=0, adaptive=True, memory_mb=2)
+    assert 0 < again["computed_now"] < first["evaluated"] and again["resumed_from_disk"] > 0
+    assert again["computed_now"] + again["resumed_from_disk"] == first["evaluated"]
+    new = np.load(tmp_path / "a" / "sweep.npz")
+    for key, v in ref.items():
+        np.testing.assert_array_equal(new[key], v, err_msg=key)
+    assert run_sweep(spec, tmp_path / "a", samples_out=0, adaptive=True, memory_mb=2)["computed_now"] == 0

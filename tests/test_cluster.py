@@ -111,3 +111,19 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path, capsys):
         )
     err = capsys.readouterr().err
     assert "scheduler 'tcp://127.0.0.1:1': cannot connect" in err
+
+
+def test_adaptive_sweep_on_a_dask_cluster_equals_the_local_one(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = json.loads((ROOT / "sweeps" / "specs" / "case2_end_fingers.json").read_text())
+    for a in spec["axes"]:
+        a["values"]["num"] = 128
+    local = run_sweep(spec, tmp_path / "local", samples_out=0, adaptive=True, memory_mb=4)
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        remote = run_sweep(spec, tmp_path / "dask", samples_out=0, adaptive=True, memory_mb=4, scheduler=client)
+    assert remote["evaluated"] == local["evaluated"] and remote["adaptive"]["levels"] == local["adaptive"]["levels"]
+    assert len(list((tmp_path / "dask" / "chunks").rglob("chunk_*.npz"))) > 2
+    same(tmp_path / "local", tmp_path / "dask")

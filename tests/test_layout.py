@@ -83,6 +83,7 @@ def test_every_dependency_is_imported():
     declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["mujoco"]]
     declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["cluster"]]
     declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["shapes"]]
+    declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["sampling"]]
     used = set()
     for p in PKG.rglob("*.py"):
         for node in ast.walk(ast.parse(p.read_text())):

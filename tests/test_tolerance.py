@@ -91,3 +91,37 @@ def test_random_sample_sweeps_report_fractions_and_marginals(tmp_path):
             col = data["sample_values"][:, [a["name"] for a in axes].index(name)]
             inside = (col >= m["bin_edges"][0]) & (col < m["bin_edges"][1])
             assert m["fraction"][0] == pytest.approx(data[field][inside].mean(), abs=1e-6)
+
+
+def test_sobol_samples_agree_with_a_large_random_sample_and_are_tighter(tmp_path):
+    """Scrambled Sobol replicates: the t interval over the replicates overlaps the Wilson interval of a
+    10x larger random sample, is narrower than a random sample's of the same size, and the points fill the
+    box evenly (every axis bin gets its share)."""
+    pytest.importorskip("scipy")
+    spec = json.loads(open("sweeps/specs/line3_three_fingers.json").read())
+    big = run_sweep({**spec, "samples": 40000, "seed": 5}, tmp_path / "big", samples_out=0)["estimates"]
+    same = run_sweep({**spec, "samples": 4096, "seed": 3}, tmp_path / "random", samples_out=0)["estimates"]
+    s = run_sweep({**spec, "samples": 4096, "sampling": "sobol", "seed": 3}, tmp_path / "sobol", samples_out=0)
+    assert s["estimates"]["sampling"] == "sobol"
+    for kind in ("first", "second"):
+        est = s["estimates"][kind]
+        (lo, hi), (blo, bhi), (rlo, rhi) = est["ci95"], big[kind]["ci95"], same[kind]["ci95"]
+        assert est["ci_method"] == "t over 8 Sobol replicates" and lo <= est["fraction"] <= hi
+        assert lo < bhi and blo < hi and hi - lo < rhi - rlo
+    counts = s["estimates"]["first"]["marginals"][spec["axes"][0]["name"]]["count"]
+    assert max(counts) - min(counts) <= 0.01 * 4096  # low discrepancy: about 4096/12 in each bin
+    again = run_sweep({**spec, "samples": 4096, "sampling": "sobol", "seed": 3}, tmp_path / "again", samples_out=0)
+    assert again["estimates"] == s["estimates"]
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [({"sampling": "halton", "samples": 10}, "sampling: must be one of random, sobol"),
+     ({"sampling": "sobol"}, 'sampling: "sobol" draws "samples"')],
+)  # fmt: skip
+def test_bad_sampling_is_named(extra, message):
+    from afc_jax.sweep import SpecError, load_spec
+
+    spec = json.loads(open("sweeps/specs/case2_end_fingers.json").read())
+    with pytest.raises(SpecError, match=message):
+        load_spec({**spec, **extra})
