@@ -25,7 +25,7 @@ from ._grasp import (
     scales,
 )
 from ._distance import Distance, Margin, distance, nnls, signed_margin
-from ._lp import INFEASIBLE, MAX_ITER, NUMERICAL, OPTIMAL, LPResult, solve_lp
+from ._lp import INFEASIBLE, MAX_ITER, NUMERICAL, OPTIMAL, LPResult, Status, solve_lp
 from ._quality import Quality, lp_values, quality, quality_and_grad
 from ._scene import Scene, SceneBatch, SceneError, bucket_size, group, pack, parse_scene, unpack
 from ._shapes import Shape
@@ -60,6 +60,7 @@ __all__ = [
     "NUMERICAL",
     "OPTIMAL",
     "LPResult",
+    "Status",
     "solve_lp",
     "Scene",
     "SceneBatch",

@@ -29,7 +29,7 @@ from ._grasp import (
     sizes,
 )
 from ._linalg import rank
-from ._lp import INFEASIBLE, OPTIMAL, lp_solve
+from ._lp import INFEASIBLE, OPTIMAL, simplex
 from ._scene import SceneBatch
 
 
@@ -151,20 +151,20 @@ def analyse_batch_impl(
     # (measured: the 2D line3 sweep, 7 against 9 rows, runs 26% faster in one solve; 3D files gain apart).
     R1, R2 = q + c * batch.contact_mu.shape[1], q * M
     if min(R1, R2) <= 0.75 * max(R1, R2):
-        st1, v1, _, it1 = lp_solve(
+        st1, v1, _, it1, _ = simplex(
             jnp.broadcast_to(G[:, :M, None, :R1], (B, M, nd, R1, N)).reshape(-1, R1, N),
             t[:, :M, :, :R1].reshape(-1, R1),
             chunk=lp_chunk,
             careful=careful,
         )
-        st2, v2, _, it2 = lp_solve(
+        st2, v2, _, it2, _ = simplex(
             jnp.broadcast_to(G[:, M, None, :R2], (B, nd, R2, N)).reshape(-1, R2, N),
             t[:, M, :, :R2].reshape(-1, R2),
             chunk=lp_chunk,
             careful=careful,
         )
     else:
-        st, v, _, it = lp_solve(
+        st, v, _, it, _ = simplex(
             jnp.broadcast_to(G[:, :, None], (B, M1, nd, R, N)).reshape(-1, R, N),
             t.reshape(-1, R),
             chunk=lp_chunk,
@@ -193,7 +193,7 @@ def analyse_batch_impl(
 def analyse_batch(batch: SceneBatch, careful: bool = False) -> AFCResult:
     """First- and second-kind AFC for a padded batch of scenes: one jitted call (eqs 13, 15).
 
-    ``careful=True`` runs the LP engine's fallback settings (see ``lp_solve``); the host driver uses it
+    ``careful=True`` runs the LP engine's fallback settings (see ``afc_jax._lp.simplex``); the host driver uses it
     only for scenes with a program that did not converge the first time.
     """
     return analyse_batch_impl(batch, careful=careful)

@@ -12,6 +12,7 @@ import numpy as np
 from . import distributed
 from ._adaptive import Subset
 from ._config import float64
+from ._driver import solve_with_careful_rerun
 from ._placement import place_all as _place_all
 from ._placement import solve_placements as _solve_chunk_impl
 from ._placement import base_batch
@@ -73,19 +74,19 @@ def write_samples(
 
 
 def _compute_chunk(base, geo, static_axes, pl: Placements, start: int, size: int) -> dict:
-    """Results of placements ``start .. start + size - 1`` (the last chunk is padded to ``size`` with its
-    first placement: one shape, one compilation). A chunk with an unfinished program is solved again with
-    the careful settings, which replace the unfinished placements' results."""
+    """Results of placements ``start .. start + size - 1``, every call padded to ``size`` placements with its
+    first one (one shape, one compilation). Placements with an unfinished program are solved again with
+    the careful settings (``afc_jax._driver``)."""
     n = min(size, len(pl) - start)
-    vals = np.zeros((size, len(pl.axes)))
-    vals[:n] = pl.take(np.arange(start, start + n))
-    vals[n:] = vals[0]
-    res = jax.device_get(_solve(base, geo, vals, static_axes))
-    if res["undecided"][:n].any():
-        again = jax.device_get(_solve(base, geo, vals, static_axes, careful=True))
-        use = res["undecided"] & ~again["undecided"]
-        res = {key: np.where(use.reshape(use.shape + (1,) * (v.ndim - 1)), again[key], v) for key, v in res.items()}
-    return {key: np.asarray(v)[:n] for key, v in res.items()}
+    vals = pl.take(np.arange(start, start + n))
+
+    def solve(idx, careful):
+        v = np.repeat(vals[idx[:1]], size, axis=0)
+        v[: len(idx)] = vals[idx]
+        res = jax.device_get(_solve(base, geo, v, static_axes, careful=careful))
+        return {key: np.asarray(a)[: len(idx)] for key, a in res.items()}
+
+    return solve_with_careful_rerun(solve, n, lambda res: res["undecided"].astype(np.int64))
 
 
 @float64

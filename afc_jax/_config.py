@@ -1,4 +1,4 @@
-"""Precision scoping for the host-side entry points.
+"""Precision scoping and host threads for the host-side entry points.
 
 The library never changes JAX's process-wide configuration. Functions decorated with :func:`float64`
 run with ``jax.enable_x64(True)`` as a context (thread-local, restored on exit), so verdicts are
@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import functools
 import os
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 
@@ -37,3 +40,39 @@ def enable_compilation_cache() -> None:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
     except Exception:  # a cache is an optimisation only
         pass
+
+
+def host_threads() -> int:
+    """Host threads that run jitted chunks side by side by default: the CPU cores this process may use (up
+    to 8) on the CPU backend, where XLA runs one call of the LP engine on one core; 1 on an accelerator,
+    whose one stream gains nothing from more."""
+    if jax.default_backend() != "cpu":
+        return 1
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, 8))
+
+
+def map_in_threads(fn: Callable, items: Iterable, threads: int) -> Iterator:
+    """``fn`` over ``items`` in order, with up to ``threads`` calls running at once (a thread pool; at most
+    2 x threads items taken ahead, so that a long list is not built in memory). Each call runs with the
+    caller's 64-bit setting (``jax.enable_x64`` is thread-local)."""
+    if threads <= 1:
+        yield from map(fn, items)
+        return
+    x64 = bool(jax.config.jax_enable_x64)
+
+    def run(item):
+        with jax.enable_x64(x64):
+            return fn(item)
+
+    with ThreadPoolExecutor(threads, thread_name_prefix="afc-jax") as pool:
+        window: deque = deque()
+        for item in items:
+            window.append(pool.submit(run, item))
+            if len(window) >= 2 * threads:
+                yield window.popleft().result()
+        while window:
+            yield window.popleft().result()

@@ -9,6 +9,16 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 
+
+def model_sizes(dim: int, friction_edges: int = 2) -> tuple[int, int, int]:
+    """(q, c, h) of a 2D or 3D scene: object dofs, contact force components, cone edges per contact (the one
+    place these are derived)."""
+    if dim == 2:
+        return 3, 2, 2
+    if dim == 3:
+        return 6, 3, int(friction_edges)
+    raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+
 def perp(r: Float[Array, 2]) -> Float[Array, 2]:
     """Rotate a 2D vector by +90 degrees: (-r_y, r_x)."""
     return jnp.stack([-r[1], r[0]])

@@ -29,7 +29,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from ._afc import lp_programs
 from ._grasp import normalise, sizes
 from ._linalg import solve
-from ._lp import OPTIMAL, lp_solve
+from ._lp import OPTIMAL, simplex
 from ._quality import lp_values
 from ._scene import SceneBatch
 
@@ -155,7 +155,7 @@ def distance(batch: SceneBatch, norm: str = "l1", *, differentiable: bool = True
             if differentiable:
                 z, ok = lp_values(Ga, tb, cost)
             else:
-                st, z, _, _ = lp_solve(Ga, tb, cost=cost, careful=careful)
+                st, z, _, _, _ = simplex(Ga, tb, cost=cost, careful=careful)
                 ok = st == OPTIMAL
             t1 = jnp.sum(jnp.abs(tb), axis=1)
             d = jnp.where(t1 > 0, z / jnp.where(t1 > 0, t1, 1.0), 0.0)

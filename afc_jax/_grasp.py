@@ -12,14 +12,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._contacts import cone_edges, point_jacobian
+from ._contacts import cone_edges, model_sizes, point_jacobian
 from ._linalg import inv_sym3
 from ._scene import SceneBatch
 
 
 def sizes(scene: SceneBatch) -> tuple[int, int, int]:
     """(q, c, h): object dofs, contact force components, edges per contact."""
-    return (3, 2, 2) if scene.dim == 2 else (6, 3, scene.friction_edges)
+    return model_sizes(scene.dim, scene.friction_edges)
 
 
 def _onehot(idx, M, dtype):

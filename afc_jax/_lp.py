@@ -25,7 +25,9 @@ Robustness for the rank-deficient equality systems these problems produce:
 
 from __future__ import annotations
 
+import enum
 import functools
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -33,11 +35,40 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-OPTIMAL = 0
-INFEASIBLE = 1
-MAX_ITER = 2
-NUMERICAL = 3
-STATUS_NAMES = {OPTIMAL: "optimal", INFEASIBLE: "infeasible", MAX_ITER: "max_iter", NUMERICAL: "numerical"}
+class Status(enum.IntEnum):
+    """Result code of one program (an ``int``: arrays of codes compare with the members)."""
+
+    OPTIMAL = 0  #: solved; ``value`` and ``lam`` are an optimal vertex
+    INFEASIBLE = 1  #: phase I ended with a positive infeasibility: no lam >= 0 solves G lam = t
+    MAX_ITER = 2  #: stopped at the pivot cap: no verdict
+    NUMERICAL = 3  #: the optimum failed its residual check against the original constraints: no verdict
+
+    @property
+    def message(self) -> str:
+        return {
+            0: "optimal",
+            1: "infeasible",
+            2: "max_iter (stopped at the pivot cap)",
+            3: "numerical (the optimum failed its residual check)",
+        }[int(self)]
+
+
+OPTIMAL, INFEASIBLE, MAX_ITER, NUMERICAL = Status.OPTIMAL, Status.INFEASIBLE, Status.MAX_ITER, Status.NUMERICAL
+
+
+def unfinished(status):
+    """Where a program has no verdict (``MAX_ITER`` or ``NUMERICAL``); numpy or jax arrays of codes."""
+    return status >= MAX_ITER
+
+
+class SimplexResult(NamedTuple):
+    """What :func:`simplex` returns for a flat batch of P programs (R rows)."""
+
+    status: Int[Array, " P"]
+    value: Float[Array, " P"]
+    lam: Float[Array, "P N"]
+    iterations: Int[Array, " P"]
+    basis: Int[Array, "P R"]  # the column basic in each row; -1 where an artificial is (a redundant row)
 
 
 class LPResult(eqx.Module):
@@ -170,7 +201,7 @@ def auto_chunk(R: int, N: int) -> int:
     return c
 
 
-def lp_solve(
+def simplex(
     G,
     t,
     *,
@@ -179,17 +210,16 @@ def lp_solve(
     bland_after: int | None = None,
     tol: dict | None = None,
     careful: bool = False,
-    return_basis: bool = False,
     cost=None,
-):
+) -> SimplexResult:
     """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R);
     ``cost`` (P, N), non-negative, replaces the 1s of the objective (``c^T lam``).
 
     Runs chunks of ``chunk`` programs one after another (``lax.map``), each with its own simplex loop,
     so a slow program holds back only its chunk. ``careful`` is the fallback for programs that ended
     ``MAX_ITER`` or ``NUMERICAL``: Bland's rule from the first pivot, a 4x longer cap and a 100x stricter
-    pivot tolerance. Returns (status, value, lam, iterations), and with ``return_basis`` also the final
-    basis (P, R): the column basic in each row, -1 where an artificial variable is (a redundant row).
+    pivot tolerance. Returns a :class:`SimplexResult` (status, value, lam, iterations, final basis).
+    :func:`solve_lp` is the jitted entry point for users, with any batch axes and checked inputs.
     """
     P, R, N = G.shape
     tol = {**default_tolerances(G.dtype), **(tol or {})}
@@ -216,13 +246,12 @@ def lp_solve(
             (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R), cp.reshape(nchunk, chunk, N)),
         )
         out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
-    out = tuple(o[:P] for o in out)
-    return out if return_basis else out[:4]
+    return SimplexResult(*(o[:P] for o in out))
 
 
 @functools.partial(jax.jit, static_argnames=("chunk", "max_iter", "bland_after", "tol_items"))
 def _solve_jit(G, t, *, chunk, max_iter, bland_after, tol_items):
-    return lp_solve(G, t, chunk=chunk, max_iter=max_iter, bland_after=bland_after, tol=dict(tol_items))
+    return simplex(G, t, chunk=chunk, max_iter=max_iter, bland_after=bland_after, tol=dict(tol_items))[:4]
 
 
 def default_tolerances(dtype) -> dict:

@@ -37,7 +37,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._afc import lp_programs, unit_factors
 from ._grasp import normalise
 from ._linalg import solve
-from ._lp import OPTIMAL, lp_solve
+from ._lp import OPTIMAL, simplex
 from ._scene import SceneBatch
 
 sg = jax.lax.stop_gradient
@@ -64,7 +64,7 @@ def lp_values(G: Float[Array, "P R N"], t: Float[Array, "P R"], cost=None):
     y^T (dt - dG lam*) where ok and 0 elsewhere. The solve itself is not differentiated (its inputs are
     stopped); the derivative enters through a term that is zero in value."""
     Gs, ts = sg(G), sg(t)
-    status, _, lam, _, basis = lp_solve(Gs, ts, return_basis=True, cost=cost)
+    status, _, lam, _, basis = simplex(Gs, ts, cost=cost)
     ok = status == OPTIMAL
     y = _duals(Gs, basis, cost)
     y = jnp.where(ok[:, None] & jnp.all(jnp.isfinite(y), axis=1, keepdims=True), y, 0.0)

@@ -21,6 +21,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
 from ._auto_contacts import auto_contacts, scene_size
+from ._contacts import model_sizes
 from ._shapes import ROUND, object_mass, parse_shape, round_shape
 from ._validate import (  # noqa: F401  (SceneError and the limits are re-exported)
     MAX_MAGNITUDE,
@@ -144,7 +145,7 @@ MAX_SCENE_BYTES = 2**30  # memory for one scene's programs beyond which it is re
 
 def program_bytes(dim: int, m: int, n: int, r: int, h: int) -> int:
     """Memory of one scene's linear programs (float64 tableaux, eqs 13 and 15), about."""
-    q, c = (3, 2) if dim == 2 else (6, 3)
+    q, c, _ = model_sizes(dim, h)
     R = max(q + c * r, q * m)
     N = max(1, (n + r) * h)
     return 8 * 3 * (m + 1) * 2 * q * (R + 2) * (N + 1)
@@ -421,20 +422,20 @@ def pack(
         cmask[b, : s.r] = True
     f = lambda x: np.asarray(x, dtype)  # noqa: E731
     return SceneBatch(
-        f(pos),
-        f(mass),
-        f(iner),
-        omask,
-        fo,
-        f(fp),
-        f(fn),
-        f(fm),
-        fmask,
-        co,
-        f(cp),
-        f(cn),
-        f(cm),
-        cmask,
+        positions=f(pos),
+        masses=f(mass),
+        inertias=f(iner),
+        object_mask=omask,
+        finger_objects=fo,
+        finger_points=f(fp),
+        finger_normals=f(fn),
+        finger_mu=f(fm),
+        finger_mask=fmask,
+        contact_objects=co,
+        contact_points=f(cp),
+        contact_normals=f(cn),
+        contact_mu=f(cm),
+        contact_mask=cmask,
         dim=dim,
         friction_edges=h,
     )
@@ -452,32 +453,64 @@ def coarse_key(key: tuple) -> tuple:
     return (dim, h, _pow2(M, 1), _pow2(F, 4), _pow2(C, 2))
 
 
+SECONDS_PER_WORK = 8e-10  # measured: one 3D program of 24 rows x 152 columns took 76 us on one core
+COMPILE_SECONDS = 1.0  # about what a new padded shape costs (compiled, or read from the persistent cache)
+
+
+def solve_seconds(key: tuple) -> float:
+    """Rough time to solve one scene padded to ``key = (dim, edges, M, F, C)`` on one core: its (M + 1) 2q
+    programs, each about R pivots over an (R + 2) x (N + 1) tableau."""
+    dim, h, M, F, C = key
+    q, c, _ = model_sizes(dim, h)
+    R, N = max(q + c * C, q * M), max(1, (F + C) * h)
+    return SECONDS_PER_WORK * (M + 1) * 2 * q * (R + 2) * (N + 1) * R
+
+
 def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:
     """Group scene indices by padded shape key ``(dim, edges, M, F, C)``.
 
-    Sizes are bucketed (:func:`bucket_size`); buckets holding fewer than ``min_group`` scenes are merged
-    into one shape per (dim, edges), the elementwise maximum of theirs, so a file of many small mixed
-    scenes compiles once per dimension while a large uniform batch keeps its tight shape. A call with
-    fewer than ``min_group`` scenes in all uses the coarse shapes of :func:`coarse_key`.
+    Sizes are bucketed (:func:`bucket_size`); then buckets of one (dim, edges) are merged, the merge that
+    costs least first, for as long as the time it adds to solving their scenes at the larger, elementwise
+    maximum shape (:func:`solve_seconds`) is below the compilation it saves (``COMPILE_SECONDS``). So a
+    file of many small mixed scenes compiles a few times, a large uniform batch keeps its tight shape, and
+    a small scene does not pay for the largest one when there are many of them. A call with fewer than
+    ``min_group`` scenes in all uses the coarse shapes of :func:`coarse_key` (a loop of ``check`` over
+    scenes of many sizes compiles a handful of times).
     """
     exact: dict[tuple, list[int]] = {}
     for k, s in enumerate(scenes):
         key = (s.dim, s.edges_per_contact, bucket_size(s.m), bucket_size(s.n), bucket_size(s.r))
         exact.setdefault(key, []).append(k)
-    out: dict[tuple, list[int]] = {}
-    small: dict[tuple, list[tuple]] = {}
-    for key, idx in exact.items():
-        if len(idx) >= min_group:
-            out[key] = idx
-        else:
-            small.setdefault(key[:2], []).append(key)
-    for head, keys in small.items():
-        merged = head + tuple(max(k[i] for k in keys) for i in (2, 3, 4))
-        if len(scenes) < min_group:
-            merged = coarse_key(merged)
-        out.setdefault(merged, [])
-        for k in keys:
-            out[merged].extend(exact[k])
+    if len(scenes) < min_group:
+        out: dict[tuple, list[int]] = {}
+        heads: dict[tuple, list[tuple]] = {}
+        for key in exact:
+            heads.setdefault(key[:2], []).append(key)
+        for head, keys in heads.items():
+            merged = coarse_key(head + tuple(max(k[i] for k in keys) for i in (2, 3, 4)))
+            out[merged] = sorted(i for k in keys for i in exact[k])
+        return out
+    groups = [(key, idx) for key, idx in exact.items()]
+    cost = lambda key, n: n * solve_seconds(key)  # noqa: E731
+    while True:
+        best = None
+        for i in range(len(groups)):
+            for j in range(i + 1, len(groups)):
+                (ki, ii), (kj, ij) = groups[i], groups[j]
+                if ki[:2] != kj[:2]:
+                    continue
+                km = ki[:2] + tuple(max(ki[d], kj[d]) for d in (2, 3, 4))
+                extra = cost(km, len(ii) + len(ij)) - cost(ki, len(ii)) - cost(kj, len(ij))
+                if extra < COMPILE_SECONDS and (best is None or extra < best[0]):
+                    best = (extra, i, j, km)
+        if best is None:
+            break
+        _, i, j, km = best
+        merged = (km, groups[i][1] + groups[j][1])
+        groups = [g for k, g in enumerate(groups) if k not in (i, j)] + [merged]
+    out = {}
+    for key, idx in groups:
+        out.setdefault(key, []).extend(idx)
     return {k: sorted(v) for k, v in out.items()}
 
 

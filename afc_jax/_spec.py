@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 
+from ._contacts import model_sizes
 from ._placement import KINDS
 from ._scene import SceneError, parse_scene
 from ._scene import _check_keys as _scene_check_keys
@@ -340,7 +341,7 @@ def _spec_hash(spec: dict) -> str:
 
 def chunk_size(scene, memory_mb: int | float) -> int:
     """Placements per chunk from a memory budget (tableaux, programs and results, with a 3x margin)."""
-    q, c, h = (3, 2, 2) if scene.dim == 2 else (6, 3, scene.friction_edges)
+    q, c, h = model_sizes(scene.dim, scene.friction_edges)
     R = max(q + c * scene.r, q * scene.m)
     N = (scene.n + scene.r) * h
     per = (scene.m + 1) * 2 * q * ((R + 2) * (N + 1) + R * N + R) * 8 * 3
@@ -355,7 +356,7 @@ LIMIT_DISK_BYTES = 20 * 2**30
 def estimate(scene, P: int) -> dict:
     """Rough size of a sweep before it runs: placements, disk for the chunk files, and time on a 2-core CPU
     (from the programs' tableau sizes; calibrated on three discs with three fingers, about 10^4/s)."""
-    q, c, h = (3, 2, 2) if scene.dim == 2 else (6, 3, scene.friction_edges)
+    q, c, h = model_sizes(scene.dim, scene.friction_edges)
     R = max(q + c * scene.r, q * scene.m)
     N = (scene.n + scene.r) * h
     work = (scene.m + 1) * 2 * q * (R + 2) * (N + 1) * R

@@ -13,9 +13,11 @@ import jax
 import numpy as np
 
 from ._afc import AFCResult, analyse_batch
-from ._config import float64
+from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
-from ._lp import STATUS_NAMES
+from ._contacts import model_sizes
+from ._driver import solve_with_careful_rerun
+from ._lp import Status, unfinished
 from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes
 
 CHUNK_SCENES = 4096
@@ -60,7 +62,7 @@ def _rows(res: AFCResult, part: list[int], scenes, details: bool = True) -> list
     the fields a report needs are converted (the per-direction arrays are the costly part), plus the
     LP status codes of scenes with an unfinished program. ``undecided`` counts those programs."""
     st1, st2 = np.asarray(res.status_first), np.asarray(res.status_second)
-    undecided = ((~np.isin(st1, (0, 1))).sum(axis=(1, 2)) + (~np.isin(st2, (0, 1))).sum(axis=1)).tolist()
+    undecided = (unfinished(st1).sum(axis=(1, 2)) + unfinished(st2).sum(axis=1)).tolist()
     names = _SUMMARY + (_DETAILS if details else ())
     fields = {name: np.asarray(getattr(res, name)).tolist() for name in names}
     rows = []
@@ -82,8 +84,8 @@ class Analyser:
 
     At ``finish`` the scenes are grouped into few padded shapes (``_scene.group``) and solved in chunks
     of ``chunk_scenes``, each padded to a power of two so that each shape compiles once. Scenes with a
-    program that ended ``MAX_ITER`` or ``NUMERICAL`` are run again with the LP engine's careful settings;
-    what is still undecided then is reported as undecided.
+    program that ended ``MAX_ITER`` or ``NUMERICAL`` are regrouped and run again with the LP engine's
+    careful settings (``afc_jax._driver``); what is still undecided then is reported as undecided.
     """
 
     def __init__(
@@ -93,7 +95,9 @@ class Analyser:
         progress: Callable[[int], None] | None = None,
         details: bool = True,
         distances: bool = True,
+        threads: int | None = None,
     ):
+        self.threads = host_threads() if threads is None else int(threads)
         self.details = details
         self.distances = distances
         self.chunk_scenes = chunk_scenes
@@ -105,32 +109,38 @@ class Analyser:
         return len(self.scenes) - 1
 
     def _batches(self, idx: list[int]):
-        """``(part, batch)`` for ``scenes[idx]``: grouped by padded shape, in chunks padded (with their first
-        scene) to a power of two so that each shape compiles once."""
+        """``(part, batch)`` for ``scenes[idx]``: grouped by padded shape (``_scene.group``), each group in
+        chunks of one size (the last padded with its first scene), so that each shape is traced and
+        compiled once: a power of two for small groups (few sizes across calls), else equal chunks, at
+        a multiple of the threads in number, a multiple of 16 scenes in size."""
         for (dim, h, M, F, C), members in group([self.scenes[k] for k in idx]).items():
             members = [idx[j] for j in members]
             per = program_bytes(dim, M, F, C, h)
-            step = _chunk_size(len(members), self.chunk_scenes, per)
-            for start in range(0, len(members), step):
+            n, cap = len(members), max(1, min(self.chunk_scenes, BATCH_BYTES // max(per, 1)))
+            if n < 512:
+                step = _chunk_size(-(-n // self.threads), self.chunk_scenes, per)
+                sizes = [_chunk_size(min(step, n - s), step, per) for s in range(0, n, step)]
+            else:
+                k = self.threads * -(-(-(-n // cap)) // self.threads)  # a multiple of the threads
+                step = min(cap, -(-(-(-n // k)) // 16) * 16)
+                sizes = [step] * -(-n // step)
+            for start, size in zip(range(0, n, step), sizes):
                 part = members[start : start + step]
-                chunk = [self.scenes[k] for k in part]
-                chunk += [chunk[0]] * (_chunk_size(len(part), step, per) - len(part))  # same shape
+                chunk = [self.scenes[j] for j in part]
+                chunk += [chunk[0]] * (size - len(part))  # same shape
                 yield part, pack(chunk, M=M, F=F, C=C)
 
-    def _solve(self, idx: list[int], out: list, careful: bool) -> list[int]:
-        """Answer ``scenes[idx]`` into ``out``; return the indices with an unfinished program."""
-        unconverged = []
-        for part, batch in self._batches(idx):
-            res = jax.device_get(analyse_batch(batch, careful=careful))
+    def _solve(self, idx: np.ndarray, careful: bool) -> list[dict]:
+        """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time)."""
+        out: list = [None] * len(idx)
+        pos = {int(k): j for j, k in enumerate(idx)}
+        solve = lambda pb: (pb[0], jax.device_get(analyse_batch(pb[1], careful=careful)))  # noqa: E731
+        for part, res in map_in_threads(solve, self._batches([int(k) for k in idx]), self.threads):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
-                if out[k] is not None and row["undecided"] >= out[k]["undecided"]:
-                    continue  # a careful re-run that did no better keeps the first answer
-                out[k] = row
-                if row["undecided"]:
-                    unconverged.append(k)
+                out[pos[k]] = row
             if self.progress is not None and not careful:
                 self.progress(len(part))
-        return unconverged
+        return out
 
     def _distances(self, out: list[dict]) -> None:
         """Distances to AFC (``afc_jax._distance``) of the scenes where a kind fails; 0 where it holds."""
@@ -138,13 +148,18 @@ class Analyser:
             row["distance_first_per_object"] = [0.0] * len(row["first_per_object"])
             row["distance_first"] = row["distance_second"] = 0.0
         idx = [k for k, row in enumerate(out) if not (row["first_kind"] and row["second_kind"])]
-        for part, batch in self._batches(idx):
+
+        def solve(pb):
+            part, batch = pb
             d = jax.device_get(_distance_batch(batch, False))
             if not np.all(d.converged[: len(part)]):
                 again = jax.device_get(_distance_batch(batch, True))
                 d = jax.tree_util.tree_map(
                     lambda a, b: np.where(np.reshape(d.converged, (-1,) + (1,) * (a.ndim - 1)), a, b), d, again
                 )
+            return part, d
+
+        for part, d in map_in_threads(solve, self._batches(idx), self.threads):
             for b, k in enumerate(part):
                 row, m = out[k], self.scenes[k].m
                 if not d.converged[b]:  # still unfinished: no distance rather than a wrong one
@@ -161,13 +176,10 @@ class Analyser:
 
     @float64
     def finish(self) -> list[dict]:
-        out: list[dict | None] = [None] * len(self.scenes)
-        retry = self._solve(list(range(len(self.scenes))), out, careful=False)
-        if retry:
-            self._solve(retry, out, careful=True)
+        out = solve_with_careful_rerun(self._solve, len(self.scenes), lambda rows: [r["undecided"] for r in rows])
         if self.distances:
-            self._distances(out)  # type: ignore[arg-type]
-        return out  # type: ignore[return-value]
+            self._distances(out)
+        return out
 
 
 def analyse_arrays(
@@ -177,11 +189,12 @@ def analyse_arrays(
     details: bool = True,
     progress: Callable[[int], None] | None = None,
     distances: bool = True,
+    threads: int | None = None,
 ) -> list[dict]:
     """Analyse scenes; return, per scene, a dict of Python values (the fields of :class:`AFCResult`,
     unpadded; without ``details`` not the per-direction ones; with ``distances`` the distances to AFC).
     ``progress(k)`` is called with the number of scenes finished in each chunk."""
-    an = Analyser(chunk_scenes=chunk_scenes, progress=progress, details=details, distances=distances)
+    an = Analyser(chunk_scenes=chunk_scenes, progress=progress, details=details, distances=distances, threads=threads)
     for s in scenes:
         an.add(s)
     return an.finish()
@@ -198,7 +211,7 @@ def _finite(x: float) -> float | None:
 def necessary_conditions(scene: Scene, rank_DB: int, rank_DO: int) -> dict:
     """The paper's counting conditions, eqs (16)-(20), and the uniqueness condition (9)."""
     m, n, r = scene.m, scene.n, scene.r
-    q, c = (3, 2) if scene.dim == 2 else (6, 3)
+    q, c, _ = model_sizes(scene.dim, scene.friction_edges)
     if scene.dim == 2:
         fk = {"bound": "n >= 2 (eq 17)", "holds": n >= 2}
         sk = {"bound": f"n > (3m - 2r)/2 = {(3 * m - 2 * r) / 2:g} (eq 20)", "holds": 2 * n > 3 * m - 2 * r}
@@ -248,7 +261,7 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
     }
     if row["undecided"]:
         codes = {c for zs in row["status_first"] for c in zs} | set(row["status_second"])
-        bad = sorted(STATUS_NAMES[c] for c in codes if c not in (0, 1))
+        bad = sorted(Status(c).message for c in codes if unfinished(c))
         out["lp_warning"] = (
             "some linear programs did not converge (" + ", ".join(bad) + "); verdicts that depend on them are null"
         )
@@ -266,12 +279,15 @@ def analyse(
     chunk_scenes: int = CHUNK_SCENES,
     progress: Callable[[int], None] | None = None,
     distances: bool = True,
+    threads: int | None = None,
 ) -> list[dict]:
     """Verdicts for a list of scenes (:class:`Scene` objects or dicts in the scene format; a dict is
     validated first and a bad one raises :class:`SceneError` naming its index and field), as JSON-ready
-    dicts (see :func:`report`); ``distances`` adds each kind's distance to AFC and signed margin."""
+    dicts (see :func:`report`); ``distances`` adds each kind's distance to AFC and signed margin. ``threads``:
+    batches solved side by side (default: the CPU cores, up to 8; 1 on an accelerator)."""
     scenes = [_as_scene(s, k) for k, s in enumerate(scenes)]
-    rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress, distances=distances)
+    rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress, distances=distances,
+                          threads=threads)  # fmt: skip
     return [report(s, r, details=details) for s, r in zip(scenes, rows)]
 
 

@@ -37,6 +37,9 @@ def table_header(width: int) -> str:
     return f"{'scene':<{width}} dim  m   n   r  1st  objects   Q_first  2nd   Q_second  rkB rkO  2nd-kind counts"
 
 
+THREADS_HELP = "chunks solved side by side (default: the CPU cores, up to 8; 1 on a GPU)"
+
+
 def cmd_check(args) -> int:
     from .analysis import Analyser, report
     from .io import FileError, dumps, read_records
@@ -46,7 +49,12 @@ def cmd_check(args) -> int:
         from tqdm import tqdm
 
         bar = tqdm(unit="scene", file=sys.stderr, desc="afc-jax check", delay=1.0)
-    analyser = Analyser(progress=bar.update if bar else None, details=args.details, distances=not args.no_distance)
+    if args.threads is not None and args.threads < 1:
+        print(f"afc-jax check: --threads: must be a positive integer, got {args.threads}", file=sys.stderr)
+        return 2
+    analyser = Analyser(
+        progress=bar.update if bar else None, details=args.details, distances=not args.no_distance, threads=args.threads
+    )
     records, file_errors = [], []
     for path in args.files:
         try:
@@ -95,6 +103,7 @@ def cmd_sweep(args) -> int:
         [
             ("--memory-mb", args.memory_mb > 0 and _finite(args.memory_mb), "must be a positive number"),
             ("--samples", args.samples >= 0, f"must be an integer >= 0, got {args.samples}"),
+            ("--threads", args.threads is None or args.threads >= 1, f"must be a positive integer, got {args.threads}"),
         ],
     ):
         return 2
@@ -141,6 +150,7 @@ def cmd_sweep(args) -> int:
             confirm=args.yes,
             adaptive=args.adaptive,
             polish=args.adaptive_polish,
+            threads=args.threads,
         )
     except (SpecError, StoreBusy, RuntimeError, OSError) as e:
         print(f"afc-jax sweep: {e}", file=sys.stderr)
@@ -214,9 +224,10 @@ def cmd_optimise(args) -> int:
         print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
         return 2
     try:
-        out = optimise(
-            scene, args.fingers, args.kind, starts=args.starts, steps=args.steps, seed=args.seed, lr=args.lr, mu=args.mu
-        )
+        result = optimise(
+            scene, args.fingers, args.kind, starts=args.starts, steps=args.steps, seed=args.seed, lr=args.lr,
+            mu=args.mu, loss=args.loss,
+        )  # fmt: skip
     except SceneError as e:
         print(f"afc-jax optimise: {args.scene}: {e}", file=sys.stderr)
         return 2
@@ -225,6 +236,7 @@ def cmd_optimise(args) -> int:
         return 2
     d = Path(args.out)
     d.mkdir(parents=True, exist_ok=True)
+    out = result.to_json()
     best = out.pop("best")
     out["scene"] = str(args.scene)
     (d / "result.json").write_text(_json.dumps(out, indent=1) + "\n")
@@ -344,6 +356,7 @@ def _parser() -> argparse.ArgumentParser:
         action="store_true",
         help="leave out each kind's distance to AFC and signed margin (about 2x faster on scenes that fail)",
     )
+    p.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = sub.add_parser(
         "sweep",
@@ -356,6 +369,7 @@ def _parser() -> argparse.ArgumentParser:
         "--out", required=True, metavar="DIR", help="output folder (chunks, sweep.npz, sweep.json, heat maps)"
     )
     p.add_argument("--memory-mb", type=float, default=1024, help="memory budget that sets the chunk size")
+    p.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     p.add_argument("--samples", type=int, default=1000, help="placements written to DIR/samples.jsonl")
     p.add_argument(
         "--slice",
@@ -396,6 +410,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--fingers", type=int, required=True, help="number of fingers to place")
     p.add_argument("--kind", choices=("first", "second"), default="second")
+    p.add_argument(
+        "--loss",
+        choices=("quality", "margin"),
+        default="quality",
+        help="quality: -log smoothed Q; margin: plus the distance to AFC (results/optimise_margin)",
+    )
     p.add_argument(
         "--out", required=True, metavar="DIR", help="writes best.json, result.json, convergence.png, grasp.png"
     )

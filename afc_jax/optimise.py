@@ -37,6 +37,8 @@ import optax
 
 from ._afc import analyse_batch_impl
 from ._config import float64
+from ._distance import distance
+from ._driver import solve_with_careful_rerun
 from ._quality import quality
 from ._scene import Scene, SceneBatch, SceneError, pack, parse_scene, unpack
 from ._shapes import surfaces
@@ -116,8 +118,9 @@ def _penetration(base, surf: Surfaces, objs, points, clearance):
 _penetrations = jax.vmap(_penetration, in_axes=(None, None, 0, 0, None))  # (B, F) over starts
 
 
-@functools.partial(jax.jit, static_argnames=("kind", "steps", "every"))
-def _search(base, surf, objs, u0, taus, softs, lr, clearance, w_collision, *, kind, steps, every):
+@functools.partial(jax.jit, static_argnames=("kind", "steps", "every", "with_distance"))
+def _search(base, surf, objs, u0, taus, softs, lr, clearance, w_collision, w_distance, *, kind, steps, every,
+            with_distance):  # fmt: skip
     """All starts at once: (final directions (B, F, d), smoothed Q per step (steps, B), snapshots).
     ``taus``, ``softs``: (steps, B) schedules; ``lr``: (B,) step sizes (per start)."""
     opt = optax.scale_by_adam()  # Adam directions; each start's step size lr[b] is applied below
@@ -128,6 +131,8 @@ def _search(base, surf, objs, u0, taus, softs, lr, clearance, w_collision, *, ki
         Q = getattr(quality(batch, tau, soft), kind)
         pen = _penetrations(base, surf, objs, batch.finger_points, clearance)
         per = -jnp.log(Q) + w_collision * jnp.sum(pen, axis=1)
+        if with_distance:  # the distance to AFC (0 inside the region): pulls the starts outside it in
+            per = per + w_distance * getattr(distance(batch), kind)
         return jnp.sum(per), Q
 
     def step(carry, ts):
@@ -143,12 +148,67 @@ def _search(base, surf, objs, u0, taus, softs, lr, clearance, w_collision, *, ki
     return u, Qs, us[every - 1 :: every]
 
 
+@dataclasses.dataclass(frozen=True)
+class OptimiseResult:
+    """What :func:`optimise` found. ``best`` is the best successful placement as a scene in the scene format
+    (None when no start succeeded), with its exact verdicts in the ``best_*`` fields; ``convergence`` has,
+    every ``every`` steps, the best exact Q and the fraction of starts that succeed; ``search_s`` is the
+    wall time of the jitted search, ``total_s`` with the exact checks."""
+
+    kind: str
+    fingers: int
+    starts: int
+    steps: int
+    seed: int
+    mu: float
+    loss: str
+    success_rate: float
+    successes: int
+    search_s: float
+    total_s: float
+    convergence: list
+    smoothed_Q_best_per_step: list
+    first_kind_rate: float
+    second_kind_rate: float
+    best: dict | None = None
+    best_start: int | None = None
+    best_quality: float | None = None
+    best_first_kind: bool | None = None
+    best_second_kind: bool | None = None
+    best_quality_first: float | None = None
+    best_quality_second: float | None = None
+
+    def to_json(self) -> dict:
+        """A dict of JSON values (``best`` included)."""
+        return dataclasses.asdict(self)
+
+
+_place_starts = jax.jit(jax.vmap(place_fingers, in_axes=(None, None, 0, 0)))
+
+
 @functools.partial(jax.jit, static_argnames=("careful",))
 def _exact(base, surf, objs, u, clearance, careful=False):
     batch = jax.vmap(place_fingers, in_axes=(None, None, 0, 0))(base, surf, objs, u)
     res = analyse_batch_impl(batch, careful=careful)
     pen = _penetrations(base, surf, objs, batch.finger_points, clearance)
-    return res, jnp.all(pen == 0.0, axis=1), batch
+    return res, jnp.all(pen == 0.0, axis=1)
+
+
+def _verdicts(base, surf, objs, u, clearance, kind: str):
+    """The exact check of every start's placement (with the careful re-run, ``afc_jax._driver``): a dict
+    of numpy arrays (the :class:`AFCResult` fields, ``free``: no finger inside another object, ``ok``: the
+    kind holds, decided, free; ``Q``: its quality where ok, else 0)."""
+
+    def solve(idx, careful):
+        res, free = jax.device_get(_exact(base, surf, objs, u, clearance, careful=careful))
+        out = {f.name: np.asarray(getattr(res, f.name)) for f in dataclasses.fields(res)}
+        out["free"] = np.asarray(free)
+        return {key: v[idx] for key, v in out.items()}
+
+    r = solve_with_careful_rerun(solve, len(objs), lambda r: (~(r["first_decided"] & r["second_decided"])).astype(int))
+    r["ok"] = r[f"{kind}_kind"] & r[f"{kind}_decided"] & r["free"]
+    r["Q"] = np.where(r["ok"], r[f"quality_{kind}"], 0.0)
+    return r
 
 
 @float64
@@ -170,17 +230,24 @@ def optimise(
     clearance: float = 0.05,
     w_collision: float = 100.0,
     every: int = 10,
-) -> dict:
+    loss: str = "quality",
+    w_distance: float = 10.0,
+) -> OptimiseResult:
     """Search ``fingers`` finger placements maximising Q of ``kind`` ("first" or "second").
 
-    Returns a dict: ``best`` (the best successful scene in the scene format, or None), its exact
-    ``verdicts``, the ``success_rate`` over the starts, per-snapshot convergence (``steps``, best exact Q,
-    fraction of starts that succeed), the smoothed Q history and the wall time of the jitted search.
+    ``loss``: ``"quality"`` (-log of the smoothed Q, the default) or ``"margin"``, which adds
+    ``w_distance`` times the kind's distance to AFC (``afc_jax.distance``, the L1 relaxation: 0 inside the
+    AFC region, so it only acts on the starts outside it; each step then solves the distance LPs too).
+
+    Returns an :class:`OptimiseResult`. Bad arguments raise ``ValueError`` (a bad scene
+    :class:`SceneError`) naming the argument.
     """
     if isinstance(scene, Scene):
         scene = scene.to_json()
     if kind not in ("first", "second"):
         raise ValueError(f"kind must be 'first' or 'second', got {kind!r}")
+    if loss not in ("quality", "margin"):
+        raise ValueError(f"loss must be 'quality' or 'margin', got {loss!r}")
     if not isinstance(fingers, int) or fingers < 1:
         raise ValueError(f"fingers must be a positive integer, got {fingers!r}")
     template, mu = _template(scene, fingers, mu)
@@ -202,32 +269,19 @@ def optimise(
     every = max(1, min(every, steps))
     t0 = time.perf_counter()
     u, Qs, snaps = _search(
-        base, surf, objs, u0, taus, softs, lrs, clearance, w_collision, kind=kind, steps=steps, every=every
-    )
+        base, surf, objs, u0, taus, softs, lrs, clearance, w_collision, w_distance,
+        kind=kind, steps=steps, every=every, with_distance=loss == "margin",
+    )  # fmt: skip
     u = jax.block_until_ready(u)
     search_s = time.perf_counter() - t0
 
-    def verdicts(uu):
-        res, free, batch = _exact(base, surf, objs, uu, clearance)
-        undecided = ~(res.first_decided & res.second_decided)
-        if bool(jnp.any(undecided)):
-            res2, _, _ = _exact(base, surf, objs, uu, clearance, careful=True)
-            res = jax.tree_util.tree_map(
-                lambda a, b: jnp.where(undecided.reshape((-1,) + (1,) * (a.ndim - 1)), b, a), res, res2
-            )
-        holds = res.first_kind if kind == "first" else res.second_kind
-        decided = res.first_decided if kind == "first" else res.second_decided
-        Q = res.quality_first if kind == "first" else res.quality_second
-        ok = holds & decided & free
-        return res, np.asarray(ok), np.asarray(jnp.where(ok, Q, 0.0)), batch
-
     conv = []
     for k in range(snaps.shape[0]):
-        _, ok, Q, _ = verdicts(snaps[k])
-        conv.append({"step": (k + 1) * every, "best_Q": float(Q.max()), "success_rate": float(ok.mean())})
-    res, ok, Q, batch = verdicts(u)
+        r = _verdicts(base, surf, objs, snaps[k], clearance, kind)
+        conv.append({"step": (k + 1) * every, "best_Q": float(r["Q"].max()), "success_rate": float(r["ok"].mean())})
+    res = _verdicts(base, surf, objs, u, clearance, kind)
+    ok, Q = res["ok"], res["Q"]
     total_s = time.perf_counter() - t0
-    best = None
     out = {
         "kind": kind,
         "fingers": fingers,
@@ -235,25 +289,25 @@ def optimise(
         "steps": steps,
         "seed": seed,
         "mu": mu,
+        "loss": loss,
         "success_rate": float(ok.mean()),
         "successes": int(ok.sum()),
         "search_s": round(search_s, 3),
         "total_s": round(total_s, 3),
         "convergence": conv,
         "smoothed_Q_best_per_step": np.asarray(Qs).max(axis=1).round(6).tolist(),
-        "first_kind_rate": float(np.asarray(res.first_kind).mean()),
-        "second_kind_rate": float(np.asarray(res.second_kind).mean()),
+        "first_kind_rate": float(res["first_kind"].mean()),
+        "second_kind_rate": float(res["second_kind"].mean()),
     }
     if ok.any():
         b = int(np.argmax(Q))
-        best = unpack(jax.device_get(batch), template, b).to_json()
         out.update(
+            best=unpack(jax.device_get(_place_starts(base, surf, objs, u)), template, b).to_json(),
             best_start=b,
             best_quality=float(Q[b]),
-            best_first_kind=bool(res.first_kind[b]),
-            best_second_kind=bool(res.second_kind[b]),
-            best_quality_first=float(res.quality_first[b]),
-            best_quality_second=float(res.quality_second[b]),
+            best_first_kind=bool(res["first_kind"][b]),
+            best_second_kind=bool(res["second_kind"][b]),
+            best_quality_first=float(res["quality_first"][b]),
+            best_quality_second=float(res["quality_second"][b]),
         )
-    out["best"] = best
-    return out
+    return OptimiseResult(**out)

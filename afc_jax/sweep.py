@@ -32,7 +32,8 @@ import numpy as np
 
 from ._adaptive import Subset, coarse_step, periodic_axes, refine
 from ._chunks import RESULTS, _compute_chunk, recompute_chunk, results, write_samples
-from ._config import float64
+from . import distributed
+from ._config import float64, host_threads, map_in_threads
 from ._placement import base_batch
 from ._scene import Scene
 from ._spec import (
@@ -80,6 +81,7 @@ def run_sweep(
     confirm: bool = False,
     adaptive: bool = False,
     polish: int = 0,
+    threads: int | None = None,
 ) -> dict:
     """Run (or resume) a sweep into ``out``; returns the summary written to ``out/sweep.json``.
     ``samples_out`` placements (0 for none) are written to ``out/samples.jsonl`` as full scenes.
@@ -88,7 +90,10 @@ def run_sweep(
     One process writes a folder at a time (a second one gets :class:`afc_jax._store.StoreBusy`); sweeps
     beyond :data:`LIMIT_PLACEMENTS` need ``confirm=True``. ``adaptive``: solve a coarse lattice of the grid and
     refine only where its points disagree (``afc_jax._adaptive``; grids only; resumable and on Dask like a
-    grid sweep), then ``polish`` rounds that solve the filled placements next to the boundary."""
+    grid sweep), then ``polish`` rounds that solve the filled placements next to the boundary. ``threads``:
+    chunks solved side by side (default: the CPU cores, up to 8; 1 on an accelerator or with several local
+    devices, where the chunks are sharded instead). ``memory_mb`` sets the chunk size, the same whatever the
+    threads (so results do not depend on them): each chunk in flight takes about that much."""
     if isinstance(spec, dict) and isinstance(spec.get("scene"), Scene):
         spec = {**spec, "scene": spec["scene"].to_json()}
     if not (isinstance(memory_mb, (int, float)) and memory_mb > 0):
@@ -97,6 +102,9 @@ def run_sweep(
         raise SpecError(f"samples_out: must be an integer >= 0, got {samples_out!r}")
     if type(polish) is not int or polish < 0:
         raise SpecError(f"polish: must be an integer >= 0 (rounds), got {polish!r}")
+    if threads is not None and (type(threads) is not int or threads < 1):
+        raise SpecError(f"threads: must be a positive integer, got {threads!r}")
+    threads = 1 if distributed.use_multi_device() else (host_threads() if threads is None else threads)
     scene, geo, axes, samples, seed = load_spec(spec)
     pl = Placements(axes, samples, seed, sampling_of(spec))
     P = len(pl)
@@ -106,14 +114,14 @@ def run_sweep(
         if samples is not None:
             raise SpecError("adaptive: refines a grid; a spec with \"samples\" has none")
         size = min(chunk_size(scene, memory_mb), P)
-        return _run_adaptive(spec, out, scene, geo, axes, pl, size, samples_out, progress, scheduler, polish)
+        return _run_adaptive(spec, out, scene, geo, axes, pl, size, samples_out, progress, scheduler, polish, threads)
     with SweepStore(out, _spec_hash(spec)) as store:
         try:
             size = store.resume_chunking(min(chunk_size(scene, memory_mb), P))
         except StoreConflict as e:
             raise SpecError(str(e)) from None
         store.write_stamp(spec, size)
-        return _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler)
+        return _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler, threads)
 
 
 def _wilson(k: int, n: int, z: float = 1.96) -> list[float]:
@@ -194,7 +202,8 @@ def _tolerances(arrays: dict, axes) -> dict:
     return out
 
 
-def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, progress, scheduler, polish) -> dict:
+def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, progress, scheduler, polish,
+                  threads) -> dict:  # fmt: skip
     """``--adaptive``: ``afc_jax._adaptive.refine`` over the grid, each level solved in chunks that are stored
     in ``DIR/chunks/level_LL/`` (resumable), locally or as Dask tasks."""
     h = coarse_step(pl.shape)
@@ -231,14 +240,15 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, prog
                         got[k] = part.read_chunk(k, start, stop, keys + ("flat",))
                         if got[k] is None:
                             raise RuntimeError(f"{part.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
-            for k, start, stop in ranges:
-                if k not in got:
-                    res = _compute_chunk(base, geo, static_axes, Subset(pl, flat), start, size)
-                    res["flat"] = flat[start:stop]
-                    part.write_chunk(k, start, stop, res)
-                    got[k] = res
-                    if progress:
-                        progress(stop - start)
+            sub = Subset(pl, flat)
+            todo = [r for r in ranges if r[0] not in got]
+            solve = lambda r: _compute_chunk(base, geo, static_axes, sub, r[1], size)  # noqa: E731
+            for (k, start, stop), res in zip(todo, map_in_threads(solve, todo, threads)):
+                res["flat"] = flat[start:stop]
+                part.write_chunk(k, start, stop, res)
+                got[k] = res
+                if progress:
+                    progress(stop - start)
             levels.append({"solved": int(len(flat)), "from_disk": int(sum(stop - start for k, start, stop in ranges
                                                                            if k not in missing))})  # fmt: skip
             return {key: np.concatenate([got[k][key] for k, _, _ in ranges]) for key in keys}
@@ -258,6 +268,7 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, prog
         from_disk = sum(lv["from_disk"] for lv in levels)
         extra = {
             "chunk": size,
+            "threads": threads,
             "adaptive": {"coarse_step": h, "polish_rounds": polish, "evaluated": n,
                          "evaluated_fraction": round(float(solved.mean()), 6), "levels": levels},
             "evaluated": n,
@@ -267,7 +278,7 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, prog
         return _write_summary(out, spec, pl, arrays, n - from_disk, elapsed, tolerant, extra)
 
 
-def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler) -> dict:
+def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, scheduler, threads) -> dict:
     out = store.out
     shape, P = pl.shape, len(pl)
     base = base_batch(scene, geo)
@@ -294,12 +305,11 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
                 if got is None:
                     raise RuntimeError(f"{store.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
                 parts[k] = got
-    for k, start, stop in ranges:
-        if k in parts:
-            if progress and scheduler is None:
-                progress(stop - start)
-            continue
-        res = _compute_chunk(base, geo, static_axes, pl, start, size)
+    if progress and scheduler is None:
+        progress(sum(stop - start for k, start, stop in ranges if k in parts))
+    todo = [r for r in ranges if r[0] not in parts]
+    solve = lambda r: _compute_chunk(base, geo, static_axes, pl, r[1], size)  # noqa: E731
+    for (k, start, stop), res in zip(todo, map_in_threads(solve, todo, threads)):
         store.write_chunk(k, start, stop, res)  # a chunk file exists only when complete
         parts[k] = res
         computed += stop - start
@@ -320,6 +330,7 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
         write_samples(out, scene, base, geo, static_axes, pl, shape, arrays, samples_out)
     extra = {
         "chunk": size,
+        "threads": threads,
         "estimates": estimates,
         "scheduler": None if scheduler is None else str(getattr(scheduler, "scheduler", scheduler)),
     }

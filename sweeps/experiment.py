@@ -17,12 +17,13 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(1, str(Path(__file__).resolve().parent.parent))  # the paper_experiment application
 from _common import RESULTS, machine  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-import afc_jax.mujoco as am  # noqa: E402
-from afc_jax.mujoco._draw import fig7, frame_strip  # noqa: E402
+import paper_experiment as am  # noqa: E402
+from paper_experiment.draw import fig7, frame_strip  # noqa: E402
 
 PATHS = {"left": (-1.0, 0.0), "across": (0.0, 1.0)}
 COLUMNS = "t,pG_x,pG_y,pGd_x,pGd_y,theta_1,theta_2"

@@ -141,22 +141,22 @@ def main():
                 tries.append(
                     {
                         "fingers": n,
-                        "success_rate": r["success_rate"],
-                        "successes": r["successes"],
-                        "best_quality": r.get("best_quality", 0.0),
-                        "search_s": r["search_s"],
-                        "total_s": r["total_s"],
+                        "success_rate": r.success_rate,
+                        "successes": r.successes,
+                        "best_quality": r.best_quality or 0.0,
+                        "search_s": r.search_s,
+                        "total_s": r.total_s,
                     }
                 )
                 print(name, kind, tries[-1], flush=True)
-                if r["best"] is not None:
+                if r.best is not None:
                     found = n
                     tag = f"{name.replace(' ', '_')}_{kind}"
-                    (out / f"{tag}.json").write_text(json.dumps(r["best"], indent=1) + "\n")
+                    (out / f"{tag}.json").write_text(json.dumps(r.best, indent=1) + "\n")
                     draw_scene(
-                        r["best"],
+                        r.best,
                         out / f"{tag}.png",
-                        title=f"{name}: {kind} kind with {n} fingers, Q = {r['best_quality']:.3g}",
+                        title=f"{name}: {kind} kind with {n} fingers, Q = {r.best_quality:.3g}",
                     )
                     break
             checks = []

@@ -1,4 +1,5 @@
-"""afc_jax.mujoco: scenes from MuJoCo contact states, and the paper's experiment (short runs)."""
+"""afc_jax.mujoco: scenes from MuJoCo contact states; and the paper's experiment (the ``paper_experiment/``
+application, short runs)."""
 
 import json
 import math
@@ -10,6 +11,7 @@ import pytest
 
 import afc_jax
 import afc_jax.mujoco as am
+import paper_experiment as ex
 from afc_jax.generate import chain_of_discs, finger_on_disc
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -135,10 +137,10 @@ def test_scene_from_mujoco_rejects_a_non_planar_state_in_2d():
 
 
 def test_internal_force_is_internal_and_inside_the_cones():
-    g = am.paper_grasps()["second_kind"]
-    ctl_geo = am._control.nominal_geometry(g)
+    g = ex.paper_grasps()["second_kind"]
+    ctl_geo = ex.control.nominal_geometry(g)
     cfg = g.config
-    scene = am.planar_scene(
+    scene = ex.planar_scene(
         ctl_geo["positions"],
         np.full(2, cfg.cylinder_mass),
         np.full(2, cfg.cylinder_inertia),
@@ -151,7 +153,7 @@ def test_internal_force_is_internal_and_inside_the_cones():
         ctl_geo["contact_normals"],
         np.full(1, cfg.object_mu),
     )
-    f, loaded = am.internal_force(scene)
+    f, loaded = ex.internal_force(scene)
     assert loaded.all()
     wrench = np.asarray(afc_jax.build_DB(scene)).T @ f.reshape(-1)
     assert np.abs(wrench).max() < 1e-9 * np.abs(f).max()
@@ -163,33 +165,33 @@ def test_internal_force_is_internal_and_inside_the_cones():
 
 
 def test_gain_conversion():
-    assert 20 * am.MNM_PER_DEG == pytest.approx(20e-3 * 180 / math.pi)
+    assert 20 * ex.MNM_PER_DEG == pytest.approx(20e-3 * 180 / math.pi)
 
 
 def test_model_matches_the_paper_geometry():
-    g = am.paper_grasps()["second_kind"]
-    model, data = am.make_model(g)
-    lay = am.layout(g)
+    g = ex.paper_grasps()["second_kind"]
+    model, data = ex.make_model(g)
+    lay = ex.layout(g)
     for j in range(3):
         tip = data.geom(f"finger{j}_tip").xpos[:2]
-        np.testing.assert_allclose(tip, am.finger_tip(lay["bases"][j], lay["q0"][j]), atol=1e-9)
-        for k, L in enumerate(am.LINKS[1:], start=2):
-            np.testing.assert_allclose(np.linalg.norm(model.body(f"finger{j}_link{k}").pos), am.LINKS[k - 2], rtol=1e-9)
+        np.testing.assert_allclose(tip, ex.finger_tip(lay["bases"][j], lay["q0"][j]), atol=1e-9)
+        for k, L in enumerate(ex.LINKS[1:], start=2):
+            np.testing.assert_allclose(np.linalg.norm(model.body(f"finger{j}_link{k}").pos), ex.LINKS[k - 2], rtol=1e-9)
     assert model.geom("object0").size[0] == pytest.approx(0.01)
     assert model.nu == 9
 
 
 @pytest.fixture(scope="module")
 def short_runs():
-    g = am.paper_grasps()
+    g = ex.paper_grasps()
     out = {}
     for gname in ("second_kind", "first_kind"):
         for pname, direction in (("left", (-1.0, 0.0)), ("across", (0.0, 1.0))):
-            out[gname, pname] = am.run_experiment(
+            out[gname, pname] = ex.run_experiment(
                 g[gname], duration=1.0, half_period=0.5, stroke=0.005, direction=direction
             )["summary"]
     # the contrast needs the whole 20 mm stroke (here in 2 s, 13x faster than the paper's)
-    out["first_kind", "across_20mm"] = am.run_experiment(
+    out["first_kind", "across_20mm"] = ex.run_experiment(
         g["first_kind"], duration=2.0, half_period=1.0, direction=(0.0, 1.0)
     )["summary"]
     return out
@@ -221,9 +223,9 @@ def test_first_kind_grasp_loses_the_objects_across_the_line_of_centres(short_run
 
 
 def test_rigid_fit_recovers_a_rigid_motion_of_the_fingertips():
-    g = am.paper_grasps()["second_kind"]
-    model, data = am.make_model(g)
-    ctl = am.Eq21Controller(model, data, g)
+    g = ex.paper_grasps()["second_kind"]
+    model, data = ex.make_model(g)
+    ctl = ex.Eq21Controller(model, data, g)
     th, tr = 0.3, np.array([0.004, -0.002])
     R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
 

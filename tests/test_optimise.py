@@ -95,8 +95,8 @@ def test_reports_when_no_placement_exists(two_discs, tmp_path, capsys):
 def test_first_kind_of_case2_from_the_end_fingers_region():
     """The paper's case 2: two fingers give three discs in a line the first kind (a +-7 degree region)."""
     r = optimise(gen.line_of_discs(3), 2, "first", starts=64, steps=200, seed=1)
-    assert r["best"] is not None and afc_jax.check(r["best"])["first_kind"]["holds"]
-    assert sorted(f["object"] for f in r["best"]["fingers"]) == [0, 2]
+    assert r.best is not None and afc_jax.check(r.best)["first_kind"]["holds"]
+    assert sorted(f["object"] for f in r.best["fingers"]) == [0, 2]
 
 
 def test_bad_input(tmp_path, capsys):
@@ -130,3 +130,15 @@ def test_readme_quality_loss_example_improves_the_grasp():
 def test_bad_mu_option(two_discs, tmp_path, capsys):
     assert main(["optimise", str(two_discs), "--fingers", "3", "--out", str(tmp_path / "o"), "--mu", "-2"]) == 2
     assert "mu must be" in capsys.readouterr().err
+
+
+def test_margin_loss_and_the_result_object():
+    from afc_jax.optimise import OptimiseResult
+
+    r = optimise(gen.line_of_discs(2), 3, "second", starts=16, steps=60, seed=2, loss="margin")
+    assert isinstance(r, OptimiseResult) and r.loss == "margin" and r.successes == round(r.success_rate * 16)
+    assert r.to_json()["success_rate"] == r.success_rate and json.dumps(r.to_json())
+    if r.best is not None:
+        assert afc_jax.check(r.best)["second_kind"]["holds"]
+    with pytest.raises(ValueError, match="loss must be 'quality' or 'margin'"):
+        optimise(gen.line_of_discs(2), 3, "second", loss="distance")

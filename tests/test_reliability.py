@@ -419,7 +419,7 @@ def test_sweep_and_optimise_take_a_scene_too(tmp_path):
     small = dict(starts=4, steps=3, seed=1)
     r1 = optimise(gen.line_of_discs(2), 3, "second", **small)
     r2 = optimise(afc_jax.parse_scene(gen.line_of_discs(2)), 3, "second", **small)
-    assert r1["success_rate"] == r2["success_rate"] and r1["best_quality"] == r2["best_quality"]
+    assert r1.success_rate == r2.success_rate and r1.best_quality == r2.best_quality
     with pytest.raises(ValueError, match="^kind must be"):  # library messages carry no CLI prefix
         optimise(gen.line_of_discs(2), 3, "third")
 

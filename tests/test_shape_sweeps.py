@@ -161,10 +161,10 @@ def test_the_optimiser_finds_grasps_on_boxes_and_checks_them_exactly():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         out = optimise(BOOKS, 3, "second", starts=24, steps=80, seed=1)
-    assert out["successes"] > 0
-    best = afc_jax.parse_scene(out["best"])
+    assert out.successes > 0
+    best = afc_jax.parse_scene(out.best)
     rep = afc_jax.check(best)
-    assert rep["second_kind"]["holds"] and rep["second_kind"]["quality"] == pytest.approx(out["best_quality"])
+    assert rep["second_kind"]["holds"] and rep["second_kind"]["quality"] == pytest.approx(out.best_quality)
     shapes = best.shapes
     for o, p, n in zip(best.finger_objects, best.finger_points, best.finger_normals):
         assert abs(shapes[o].inside_depth(p)) < 1e-9  # on its book's surface

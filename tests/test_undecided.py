@@ -59,3 +59,23 @@ def test_still_unfinished_is_null_with_warning(monkeypatch):
     assert rep["first_kind"]["per_object"][1] is None
     assert "max_iter" in rep["lp_warning"]
     assert rep["second_kind"]["holds"] is False  # decided programs keep their verdicts
+
+
+def test_the_driver_keeps_a_careful_answer_only_where_it_is_better():
+    import numpy as np
+
+    from afc_jax._driver import solve_with_careful_rerun
+
+    calls = []
+
+    def solve(idx, careful):  # item 1 finishes carefully; item 3 stays unfinished either way
+        calls.append((list(idx), careful))
+        left = np.array([0, 2, 0, 1, 0])[idx] if not careful else np.array([0, 0, 0, 1, 0])[idx]
+        return {"left": left, "value": idx * (10 if careful else 1)}
+
+    out = solve_with_careful_rerun(solve, 5, lambda r: r["left"])
+    assert calls == [([0, 1, 2, 3, 4], False), ([1, 3], True)]
+    assert out["value"].tolist() == [0, 10, 2, 3, 4] and out["left"].tolist() == [0, 0, 0, 1, 0]
+    rows = solve_with_careful_rerun(lambda idx, c: [{"left": 0 if c else 1, "c": c} for _ in idx], 2,
+                                    lambda rows: [r["left"] for r in rows])  # fmt: skip
+    assert rows == [{"left": 0, "c": True}] * 2

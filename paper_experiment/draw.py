@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from ._model import CYLINDER_RADIUS, LINKS
+from .model import CYLINDER_RADIUS, LINKS
 
 
 def draw_frame(ax, result: dict, k: int, *, title: str | None = None) -> None:

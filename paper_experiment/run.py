@@ -7,10 +7,11 @@ import time
 
 import numpy as np
 
-from ..analysis import analyse
-from ._control import MNM_PER_DEG, Eq21Controller
-from ._model import CYLINDER_RADIUS, ExperimentConfig, FingerPlacement, Grasp, layout, make_model
-from ._scene import scene_from_mujoco
+from afc_jax import analyse
+from afc_jax.mujoco import scene_from_mujoco
+
+from .control import MNM_PER_DEG, Eq21Controller
+from .model import CYLINDER_RADIUS, ExperimentConfig, FingerPlacement, Grasp, layout, make_model
 
 STROKE = 0.02  # m, to the left
 HALF_PERIOD = 13.0  # s out, 13 s back

@@ -16,10 +16,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._grasp import build_DB, build_DCB, build_DG, build_V
-from .._lp import OPTIMAL, solve_lp
-from .._scene import SceneBatch
-from ._model import CYLINDER_RADIUS, Grasp
+from afc_jax import OPTIMAL, SceneBatch, build_DB, build_DCB, build_DG, build_V, solve_lp
+
+from .model import CYLINDER_RADIUS, Grasp
 
 MNM_PER_DEG = 1e-3 * 180.0 / math.pi  # 1 mNm/deg = 0.0573 Nm/rad
 
@@ -40,20 +39,20 @@ def planar_scene(
     """An unbatched 2D :class:`SceneBatch` from arrays (no padding), for the builders."""
     M, F, C = positions.shape[0], finger_points.shape[0], contact_points.shape[0]
     return SceneBatch(
-        positions,
-        masses,
-        inertias.reshape(M, 1, 1),
-        jnp.ones(M, bool),
-        finger_objects,
-        finger_points,
-        finger_normals,
-        finger_mu,
-        jnp.ones(F, bool),
-        contact_objects,
-        contact_points,
-        contact_normals,
-        contact_mu,
-        jnp.ones(C, bool),
+        positions=positions,
+        masses=masses,
+        inertias=inertias.reshape(M, 1, 1),
+        object_mask=jnp.ones(M, bool),
+        finger_objects=finger_objects,
+        finger_points=finger_points,
+        finger_normals=finger_normals,
+        finger_mu=finger_mu,
+        finger_mask=jnp.ones(F, bool),
+        contact_objects=contact_objects,
+        contact_points=contact_points,
+        contact_normals=contact_normals,
+        contact_mu=contact_mu,
+        contact_mask=jnp.ones(C, bool),
         dim=2,
         friction_edges=2,
     )
