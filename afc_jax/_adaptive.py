@@ -58,10 +58,10 @@ def periodic_axes(axes) -> list[bool]:
     """Which axes are a full turn (rim angles, azimuths, perimeter fractions): their ends are neighbours."""
     out = []
     for a in axes:
-        v, turn = a[3], 1.0 if a[1] == "finger_perimeter" else 360.0
+        v, turn = a.values, 1.0 if a.kind == "finger_perimeter" else 360.0
         out.append(
             bool(
-                a[1] in ("finger_angle", "finger_azimuth", "finger_perimeter")
+                a.kind in ("finger_angle", "finger_azimuth", "finger_perimeter")
                 and len(v) > 1
                 and abs(v[-1] + (v[1] - v[0]) - v[0] - turn) < 1e-9
             )

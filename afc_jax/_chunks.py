@@ -14,10 +14,10 @@ from ._adaptive import Subset
 from ._config import float64
 from ._driver import solve_with_careful_rerun
 from ._placement import place_all as _place_all
-from ._placement import solve_placements as _solve_chunk_impl
+from ._placement import solve_placements
 from ._placement import base_batch
 from ._scene import unpack
-from ._spec import Placements, load_spec, sampling_of
+from ._spec import Placements, load_spec, sampling_of, static_axes
 from ._store import atomic_write_text
 
 RESULTS = ("first_kind", "first_kind_all", "second_kind", "quality_first", "quality_second", "undecided")
@@ -29,7 +29,7 @@ def results(geo) -> tuple[str, ...]:
     return RESULTS + (MARGINS if geo.margins else ())
 
 
-_solve_chunk = jax.jit(_solve_chunk_impl, static_argnames=("axes", "careful"))
+_solve_placements = jax.jit(solve_placements, static_argnames=("axes", "careful"))
 
 
 def _solve(base, geo, vals, axes, careful=False):
@@ -37,7 +37,7 @@ def _solve(base, geo, vals, axes, careful=False):
     (``afc_jax.distributed.solve_sharded``; ``AFC_JAX_MULTI_DEVICE=0`` turns that off)."""
     if distributed.use_multi_device():
         return distributed.solve_sharded(base, geo, vals, axes, careful)
-    return _solve_chunk(base, geo, vals, axes, careful=careful)
+    return _solve_placements(base, geo, vals, axes, careful=careful)
 
 
 _place_batch = jax.jit(_place_all, static_argnames="axes")
@@ -98,7 +98,7 @@ def recompute_chunk(spec: dict, k: int, size: int, flat=None) -> dict:
     pl, start = Placements(axes, samples, seed, sampling_of(spec)), k * size
     if flat is not None:
         pl, start = Subset(pl, flat), 0
-    return _compute_chunk(base, geo, tuple((kind, i, d) for _, kind, i, _, d in axes), pl, start, size)
+    return _compute_chunk(base, geo, static_axes(axes), pl, start, size)
 
 
 # A sweep beyond these is refused unless the caller says yes (``confirm=True``; the CLI's ``--yes``).

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from typing import NamedTuple
 
 import numpy as np
 
@@ -17,6 +18,22 @@ from ._scene import _check_keys as _scene_check_keys
 
 class SpecError(ValueError):
     """A sweep spec is invalid; the message names the field."""
+
+
+class Axis(NamedTuple):
+    """One validated axis of a sweep: its ``name``, ``kind``, the finger or object ``index`` it moves (-1
+    for ``mu``), its ``values`` and, for ``object_position``, the unit ``direction``."""
+
+    name: str
+    kind: str
+    index: int
+    values: np.ndarray
+    direction: tuple
+
+
+def static_axes(axes) -> tuple:
+    """(kind, index, direction) of every axis: the static part the jitted placement code takes."""
+    return tuple((a.kind, a.index, a.direction) for a in axes)
 
 
 SPEC_KEYS = ("scene", "axes", "samples", "seed", "sampling", "margin", "name", "comment")
@@ -138,7 +155,7 @@ def load_spec(spec: dict, base_dir=None):
         if name in names:
             raise SpecError(f"{where}.name: axis name {name!r} is used twice; give each axis its own name")
         names.add(name)
-        axes.append((name, kind, index, vals, direction))
+        axes.append(Axis(name, kind, index, vals, direction))
     samples = spec.get("samples")
     if samples is not None:
         samples = _int(samples, "samples", low=1)
@@ -169,7 +186,8 @@ def _geometry(scene, axes_in, axes, raw: dict):
                     f"scene.objects[{i}]: axes[{k}] ({kind}) places a finger on this object's surface: give it "
                     'a "shape" or a "radius"'
                 )
-    sites = max([int(ax.get("sites", a[3].max() + 1)) for ax, a in zip(axes_in, axes) if a[1] == "finger_site"] or [1])
+    sites = max([int(ax.get("sites", a.values.max() + 1)) for ax, a in zip(axes_in, axes) if a.kind == "finger_site"]
+                or [1])  # fmt: skip
     filled = [s if s is not None else round_shape(scene.dim, scene.positions[i], 0.0) for i, s in enumerate(shapes)]
     surf = surfaces(filled, scene.dim, sites=sites)
     d = scene.dim
@@ -177,7 +195,7 @@ def _geometry(scene, axes_in, axes, raw: dict):
         table_values=np.zeros(1), table_objects=np.zeros((1, 0, 2), np.int32), table_points=np.zeros((1, 0, d)),
         table_normals=np.zeros((1, 0, d)), table_mu=np.zeros((1, 0)), table_mask=np.zeros((1, 0), bool),
     )  # fmt: skip
-    moving = [k for k, a in enumerate(axes) if a[1] == "object_position"]
+    moving = [k for k, a in enumerate(axes) if a.kind == "object_position"]
     shaped = [k for k in moving if _touches_shaped(scene, shapes, axes[k][2])]
     if shaped and raw.get("object_contacts") != "auto":
         k = shaped[0]
@@ -290,8 +308,8 @@ def _unit_sample(d: int, samples: int, seed: int, sampling: str) -> np.ndarray:
 def placements(axes, samples, seed, sampling: str = "random") -> tuple[np.ndarray, tuple[int, ...]]:
     """All axis-value vectors (P, n_axes) and the result shape (grid shape, or (samples,))."""
     if samples is None:
-        shape = tuple(len(a[3]) for a in axes)
-        grids = np.meshgrid(*[a[3] for a in axes], indexing="ij")
+        shape = tuple(len(a.values) for a in axes)
+        grids = np.meshgrid(*[a.values for a in axes], indexing="ij")
         return np.stack([g.ravel() for g in grids], axis=1), shape
     if sampling == "random":  # the draws of earlier versions, kept so that old sweeps resume
         rng = np.random.default_rng(seed)
@@ -314,7 +332,7 @@ class Placements:
 
     def __init__(self, axes, samples, seed, sampling: str = "random"):
         self.axes, self.samples, self.seed, self.sampling = axes, samples, seed, sampling
-        self.shape = (samples,) if samples is not None else tuple(len(a[3]) for a in axes)
+        self.shape = (samples,) if samples is not None else tuple(len(a.values) for a in axes)
         self._drawn = None
 
     def __len__(self) -> int:
@@ -327,12 +345,12 @@ class Placements:
                 self._drawn = placements(self.axes, self.samples, self.seed, self.sampling)[0]
             return self._drawn[idx]
         sub = np.unravel_index(idx, self.shape)
-        return np.stack([a[3][i] for a, i in zip(self.axes, sub)], axis=1)
+        return np.stack([a.values[i] for a, i in zip(self.axes, sub)], axis=1)
 
 
 def count_placements(axes, samples) -> int:
     """Number of placements of a sweep, without making them."""
-    return samples if samples is not None else int(np.prod([len(a[3]) for a in axes]))
+    return samples if samples is not None else int(np.prod([len(a.values) for a in axes]))
 
 
 def _spec_hash(spec: dict) -> str:

@@ -127,7 +127,7 @@ def cmd_sweep(args) -> int:
         except ValueError:
             print(f"afc-jax sweep: --slice {item!r}: expected NAME=VALUE with a number", file=sys.stderr)
             return 2
-        if name not in [a[0] for a in axes[2:]] or len(axes) < 3:
+        if name not in [a.name for a in axes[2:]] or len(axes) < 3:
             print(
                 f"afc-jax sweep: --slice {item!r}: {name!r} is not an axis after the first two of the spec",
                 file=sys.stderr,

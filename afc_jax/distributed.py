@@ -23,7 +23,7 @@ import os
 import jax
 import numpy as np
 
-from ._placement import solve_placements as _solve_chunk_impl
+from ._placement import solve_placements
 
 
 def local_devices() -> list:
@@ -56,7 +56,7 @@ def _sharded_solver(devs: tuple, axes, careful: bool):
     from jax.sharding import Mesh, PartitionSpec
 
     mesh = Mesh(np.array(devs), ("devices",))
-    body = functools.partial(_solve_chunk_impl, axes=axes, careful=careful)
+    body = functools.partial(solve_placements, axes=axes, careful=careful)
     fn = jax.shard_map(
         body,
         mesh=mesh,
@@ -70,10 +70,10 @@ def _sharded_solver(devs: tuple, axes, careful: bool):
 def solve_sharded(
     base, geo, values, axes, careful=False, devices: int | None = None, per_device: int | None = None
 ) -> dict:
-    """``_solve_chunk`` with the chunk's placements sharded over ``devices`` local devices (default all)
-    with ``jax.sharding``: the chunk is cut into pieces of ``per_device`` placements per device (default
-    2048, or ``AFC_JAX_DEVICE_BATCH``; the last piece padded with its first placement, so one shape and
-    one compilation), each piece is one ``shard_map`` call over the device mesh. Every placement is
+    """``afc_jax._placement.solve_placements`` with the chunk's placements sharded over ``devices`` local
+    devices (default all) with ``jax.sharding``: the chunk is cut into pieces of ``per_device`` placements
+    per device (default 2048, or ``AFC_JAX_DEVICE_BATCH``; the last piece padded with its first placement,
+    so one shape and one compilation), each piece is one ``shard_map`` call over the device mesh. Every placement is
     solved by the same operations as on one device, so results are bit-identical.
 
     Why pieces: on two forced host CPU devices (jaxlib 0.10.2) a device slice of about 4,000

@@ -49,6 +49,7 @@ from ._spec import (
     load_spec,
     placements,
     sampling_of,
+    static_axes,
 )
 from ._store import StoreConflict, SweepStore, atomic_savez, atomic_write_text
 
@@ -161,7 +162,7 @@ def _estimates(arrays: dict, axes, sampling: str = "random", bins: int = 12) -> 
             which = np.clip(np.searchsorted(edges, v, side="right") - 1, 0, max(len(edges) - 2, 0))
             counts = np.bincount(which, minlength=max(len(edges) - 1, 1))
             holds = np.bincount(which, weights=hit, minlength=max(len(edges) - 1, 1))
-            marg[ax[0]] = {
+            marg[ax.name] = {
                 "bin_edges": edges.tolist(),
                 "fraction": np.where(counts > 0, holds / np.maximum(counts, 1), 0.0).round(6).tolist(),
                 "count": counts.tolist(),
@@ -178,12 +179,12 @@ def _tolerances(arrays: dict, axes) -> dict:
     ``tolerance_second`` (degrees) when the grid has angle axes; returns the most tolerant placements."""
     from ._tolerance import ANGLE_KINDS, tolerance
 
-    if not any(a[1] in ANGLE_KINDS and len(a[3]) > 1 for a in axes):
+    if not any(a.kind in ANGLE_KINDS and len(a.values) > 1 for a in axes):
         return {}
     out = {}
     for kind, field in (("first", "first_kind_all"), ("second", "second_kind")):
         try:
-            tol = tolerance(arrays[field], [(a[1], a[3]) for a in axes])
+            tol = tolerance(arrays[field], [(a.kind, a.values) for a in axes])
         except ValueError:  # unevenly spaced angles
             return {}
         arrays[f"tolerance_{kind}"] = tol
@@ -195,7 +196,7 @@ def _tolerances(arrays: dict, axes) -> dict:
         idx = np.unravel_index(pick, tol.shape)
         out[kind] = {
             "tolerance_deg": float(tol.max()),
-            "placement": {a[0]: float(a[3][i]) for a, i in zip(axes, idx)},
+            "placement": {a.name: float(a.values[i]) for a, i in zip(axes, idx)},
             "quality": float(arrays[f"quality_{kind}"][idx]),
             "placements_at_this_tolerance": int(len(best)),
         }
@@ -210,7 +211,7 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, prog
     digest = _spec_hash({"spec": spec, "adaptive": {"coarse_step": h, "polish": polish}})
     keys = results(geo)
     base = base_batch(scene, geo)
-    static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
+    static = static_axes(axes)
     levels: list[dict] = []
     with SweepStore(out, digest) as store:
         try:
@@ -242,7 +243,7 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, prog
                             raise RuntimeError(f"{part.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
             sub = Subset(pl, flat)
             todo = [r for r in ranges if r[0] not in got]
-            solve = lambda r: _compute_chunk(base, geo, static_axes, sub, r[1], size)  # noqa: E731
+            solve = lambda r: _compute_chunk(base, geo, static, sub, r[1], size)  # noqa: E731
             for (k, start, stop), res in zip(todo, map_in_threads(solve, todo, threads)):
                 res["flat"] = flat[start:stop]
                 part.write_chunk(k, start, stop, res)
@@ -258,12 +259,12 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, prog
         elapsed = time.perf_counter() - t0
         arrays = dict(arrays)
         arrays["evaluated"] = solved
-        arrays.update({f"axis_{a[0]}": a[3] for a in axes})
+        arrays.update({f"axis_{a.name}": a.values for a in axes})
         tolerant = _tolerances(arrays, axes)
-        arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
+        arrays["axes_json"] = np.array(json.dumps([{"name": a.name, "kind": a.kind, "index": a.index} for a in axes]))
         atomic_savez(out / "sweep.npz", compressed=True, **arrays)
         if samples_out:
-            write_samples(out, scene, base, geo, static_axes, pl, pl.shape, arrays, samples_out)
+            write_samples(out, scene, base, geo, static, pl, pl.shape, arrays, samples_out)
         n = int(solved.sum())
         from_disk = sum(lv["from_disk"] for lv in levels)
         extra = {
@@ -283,7 +284,7 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     shape, P = pl.shape, len(pl)
     base = base_batch(scene, geo)
     keys = results(geo)
-    static_axes = tuple((kind, index, d) for _, kind, index, _, d in axes)
+    static = static_axes(axes)
     ranges = [(k, start, min(start + size, P)) for k, start in enumerate(range(0, P, size))]
     t0 = time.perf_counter()
     computed = 0
@@ -308,7 +309,7 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     if progress and scheduler is None:
         progress(sum(stop - start for k, start, stop in ranges if k in parts))
     todo = [r for r in ranges if r[0] not in parts]
-    solve = lambda r: _compute_chunk(base, geo, static_axes, pl, r[1], size)  # noqa: E731
+    solve = lambda r: _compute_chunk(base, geo, static, pl, r[1], size)  # noqa: E731
     for (k, start, stop), res in zip(todo, map_in_threads(solve, todo, threads)):
         store.write_chunk(k, start, stop, res)  # a chunk file exists only when complete
         parts[k] = res
@@ -318,16 +319,16 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     elapsed = time.perf_counter() - t0
     arrays = {key: np.concatenate([parts[k][key] for k, _, _ in ranges]) for key in keys}
     arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}
-    arrays.update({f"axis_{a[0]}": a[3] for a in axes})
+    arrays.update({f"axis_{a.name}": a.values for a in axes})
     tolerant = _tolerances(arrays, axes) if pl.samples is None else {}
     estimates = None
     if pl.samples is not None:
         arrays["sample_values"] = pl.take(np.arange(P))
         estimates = _estimates(arrays, axes, pl.sampling)
-    arrays["axes_json"] = np.array(json.dumps([{"name": a[0], "kind": a[1], "index": a[2]} for a in axes]))
+    arrays["axes_json"] = np.array(json.dumps([{"name": a.name, "kind": a.kind, "index": a.index} for a in axes]))
     atomic_savez(out / "sweep.npz", compressed=True, **arrays)
     if samples_out:
-        write_samples(out, scene, base, geo, static_axes, pl, shape, arrays, samples_out)
+        write_samples(out, scene, base, geo, static, pl, shape, arrays, samples_out)
     extra = {
         "chunk": size,
         "threads": threads,
