@@ -83,7 +83,7 @@ class Analyser:
     """Driver: ``add`` scenes as they are read, ``finish`` for their rows in input order.
 
     At ``finish`` the scenes are grouped into few padded shapes (``_scene.group``) and solved in chunks
-    of ``chunk_scenes``, each padded to a power of two so that each shape compiles once. Scenes with a
+    of at most ``chunk_scenes`` (``_batches``), ``threads`` chunks at a time. Scenes with a
     program that ended ``MAX_ITER`` or ``NUMERICAL`` are regrouped and run again with the LP engine's
     careful settings (``afc_jax._driver``); what is still undecided then is reported as undecided.
     """
@@ -97,7 +97,9 @@ class Analyser:
         distances: bool = True,
         threads: int | None = None,
     ):
-        self.threads = host_threads() if threads is None else int(threads)
+        if threads is not None and (type(threads) is not int or threads < 1):
+            raise ValueError(f"threads: must be a positive integer, got {threads!r}")
+        self.threads = host_threads() if threads is None else threads
         self.details = details
         self.distances = distances
         self.chunk_scenes = chunk_scenes
@@ -111,14 +113,15 @@ class Analyser:
     def _batches(self, idx: list[int]):
         """``(part, batch)`` for ``scenes[idx]``: grouped by padded shape (``_scene.group``), each group in
         chunks of one size (the last padded with its first scene), so that each shape is traced and
-        compiled once: a power of two for small groups (few sizes across calls), else equal chunks, at
-        a multiple of the threads in number, a multiple of 16 scenes in size."""
+        compiled once: a power of two for small groups (few sizes across calls), else equal chunks, a
+        multiple of the threads in number and of 16 scenes in size."""
         for (dim, h, M, F, C), members in group([self.scenes[k] for k in idx]).items():
             members = [idx[j] for j in members]
             per = program_bytes(dim, M, F, C, h)
             n, cap = len(members), max(1, min(self.chunk_scenes, BATCH_BYTES // max(per, 1)))
-            if n < 512:
-                step = _chunk_size(-(-n // self.threads), self.chunk_scenes, per)
+            if n < 512:  # one chunk (a power of two) unless memory says otherwise: a second shape to trace
+                # would cost more than the second thread saves
+                step = _chunk_size(n, self.chunk_scenes, per)
                 sizes = [_chunk_size(min(step, n - s), step, per) for s in range(0, n, step)]
             else:
                 k = self.threads * -(-(-(-n // cap)) // self.threads)  # a multiple of the threads

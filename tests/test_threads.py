@@ -30,6 +30,8 @@ def test_analyse_with_threads_equals_one_thread():
     one = afc_jax.analyse(scenes, threads=1, chunk_scenes=64)
     two = afc_jax.analyse(scenes, threads=3, chunk_scenes=64)
     assert one == two
+    with pytest.raises(ValueError, match="threads: must be a positive integer, got 0"):
+        afc_jax.analyse(scenes[:2], threads=0)
 
 
 def test_sweep_with_threads_equals_one_thread(tmp_path):
