@@ -321,6 +321,9 @@ def test_ctrl_c_in_a_sweep_says_how_to_resume(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "AFC_JAX_CACHE_DIR": ""},
+        # a shell's background job (`cmd &`) starts with SIGINT ignored, and Python then installs no
+        # KeyboardInterrupt handler: give the child the default disposition, however pytest was started
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.time() + 300
     while time.time() < deadline and not list((tmp_path / "o" / "chunks").glob("chunk_*.npz")):
