@@ -134,6 +134,13 @@ def afc_from_lp(status, value, object_mask) -> dict:
     )
 
 
+def kind_rows(batch: SceneBatch) -> tuple[int, int]:
+    """Rows of the first-kind programs (q + c C: an object and the padded object contacts) and of the
+    second-kind ones (q M) of a padded batch; ``lp_programs`` pads both to the larger."""
+    q, c, _ = sizes(batch)
+    return q + c * batch.contact_mu.shape[-1], q * batch.masses.shape[-1]
+
+
 def analyse_batch_impl(
     batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9, careful: bool = False
 ) -> AFCResult:
@@ -144,12 +151,11 @@ def analyse_batch_impl(
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
-    q, c, _ = sizes(batch)
     M = M1 - 1
     # first- and second-kind programs have different row counts (q + cC and qM). Where one kind would be
     # padded by more than a third, they are solved apart, each unpadded; otherwise one solve is cheaper
     # (measured: the 2D line3 sweep, 7 against 9 rows, runs 26% faster in one solve; 3D files gain apart).
-    R1, R2 = q + c * batch.contact_mu.shape[1], q * M
+    R1, R2 = kind_rows(batch)
     if min(R1, R2) <= 0.75 * max(R1, R2):
         st1, v1, _, it1, _ = simplex(
             jnp.broadcast_to(G[:, :M, None, :R1], (B, M, nd, R1, N)).reshape(-1, R1, N),

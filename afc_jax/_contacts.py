@@ -9,7 +9,6 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 
-
 def model_sizes(dim: int, friction_edges: int = 2) -> tuple[int, int, int]:
     """(q, c, h) of a 2D or 3D scene: object dofs, contact force components, cone edges per contact (the one
     place these are derived)."""
@@ -18,6 +17,15 @@ def model_sizes(dim: int, friction_edges: int = 2) -> tuple[int, int, int]:
     if dim == 3:
         return 6, 3, int(friction_edges)
     raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+
+
+def program_shape(dim: int, h: int, m: int, n: int, r: int) -> tuple[int, int, int]:
+    """(q, R, N) of a scene's programs (eqs 13, 15) with m objects, n fingers, r object contacts and h cone
+    edges: 2q programs per object and for the group, R = max(q + c r, q m) rows (the larger kind's), N =
+    (n + r) h columns (0 without contacts)."""
+    q, c, h = model_sizes(dim, h)
+    return q, max(q + c * r, q * m), (n + r) * h
+
 
 def perp(r: Float[Array, 2]) -> Float[Array, 2]:
     """Rotate a 2D vector by +90 degrees: (-r_y, r_x)."""

@@ -26,8 +26,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
-from ._afc import lp_programs
-from ._grasp import normalise, sizes
+from ._afc import kind_rows, lp_programs
+from ._grasp import normalise
 from ._linalg import solve
 from ._lp import OPTIMAL, simplex
 from ._quality import lp_values
@@ -136,9 +136,8 @@ def distance(batch: SceneBatch, norm: str = "l1", *, differentiable: bool = True
     G, t = jax.vmap(lp_programs)(unit)  # (B, M+1, R, N), (B, M+1, 2q, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
-    q, c, _ = sizes(unit)
     M = M1 - 1
-    R1, R2 = q + c * unit.contact_mu.shape[1], q * M
+    R1, R2 = kind_rows(unit)
 
     def solve_kind(Gk, tk, rows):  # Gk (B, K, R, N), tk (B, K, 2q, R)
         K = Gk.shape[1]

@@ -21,7 +21,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
 from ._auto_contacts import auto_contacts, scene_size
-from ._contacts import model_sizes
+from ._contacts import program_shape
 from ._shapes import ROUND, object_mass, parse_shape, round_shape
 from ._validate import (  # noqa: F401  (SceneError and the limits are re-exported)
     MAX_MAGNITUDE,
@@ -145,10 +145,8 @@ MAX_SCENE_BYTES = 2**30  # memory for one scene's programs beyond which it is re
 
 def program_bytes(dim: int, m: int, n: int, r: int, h: int) -> int:
     """Memory of one scene's linear programs (float64 tableaux, eqs 13 and 15), about."""
-    q, c, _ = model_sizes(dim, h)
-    R = max(q + c * r, q * m)
-    N = max(1, (n + r) * h)
-    return 8 * 3 * (m + 1) * 2 * q * (R + 2) * (N + 1)
+    q, R, N = program_shape(dim, h, m, n, r)
+    return 8 * 3 * (m + 1) * 2 * q * (R + 2) * (max(1, N) + 1)
 
 
 SCENE_KEYS = (
@@ -461,9 +459,8 @@ def solve_seconds(key: tuple) -> float:
     """Rough time to solve one scene padded to ``key = (dim, edges, M, F, C)`` on one core: its (M + 1) 2q
     programs, each about R pivots over an (R + 2) x (N + 1) tableau."""
     dim, h, M, F, C = key
-    q, c, _ = model_sizes(dim, h)
-    R, N = max(q + c * C, q * M), max(1, (F + C) * h)
-    return SECONDS_PER_WORK * (M + 1) * 2 * q * (R + 2) * (N + 1) * R
+    q, R, N = program_shape(dim, h, M, F, C)
+    return SECONDS_PER_WORK * (M + 1) * 2 * q * (R + 2) * (max(1, N) + 1) * R
 
 
 def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:

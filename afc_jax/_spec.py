@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ._contacts import model_sizes
+from ._contacts import program_shape
 from ._placement import KINDS
 from ._scene import SceneError, parse_scene
 from ._scene import _check_keys as _scene_check_keys
@@ -359,9 +359,7 @@ def _spec_hash(spec: dict) -> str:
 
 def chunk_size(scene, memory_mb: int | float) -> int:
     """Placements per chunk from a memory budget (tableaux, programs and results, with a 3x margin)."""
-    q, c, h = model_sizes(scene.dim, scene.friction_edges)
-    R = max(q + c * scene.r, q * scene.m)
-    N = (scene.n + scene.r) * h
+    q, R, N = program_shape(scene.dim, scene.friction_edges, scene.m, scene.n, scene.r)
     per = (scene.m + 1) * 2 * q * ((R + 2) * (N + 1) + R * N + R) * 8 * 3
     return int(max(256, min(1 << 20, memory_mb * 2**20 // per)))
 
@@ -374,9 +372,7 @@ LIMIT_DISK_BYTES = 20 * 2**30
 def estimate(scene, P: int) -> dict:
     """Rough size of a sweep before it runs: placements, disk for the chunk files, and time on a 2-core CPU
     (from the programs' tableau sizes; calibrated on three discs with three fingers, about 10^4/s)."""
-    q, c, h = model_sizes(scene.dim, scene.friction_edges)
-    R = max(q + c * scene.r, q * scene.m)
-    N = (scene.n + scene.r) * h
+    q, R, N = program_shape(scene.dim, scene.friction_edges, scene.m, scene.n, scene.r)
     work = (scene.m + 1) * 2 * q * (R + 2) * (N + 1) * R
     per_placement_bytes = scene.m + 3 + 16 + 4
     return {"placements": P, "disk_bytes": P * per_placement_bytes, "seconds": P * work / 3e8}

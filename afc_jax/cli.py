@@ -44,14 +44,14 @@ def cmd_check(args) -> int:
     from .analysis import Analyser, report
     from .io import FileError, dumps, read_records
 
+    if _invalid("check", [("--threads", args.threads is None or args.threads >= 1,
+                            f"must be a positive integer, got {args.threads}")]):  # fmt: skip
+        return 2
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
         bar = tqdm(unit="scene", file=sys.stderr, desc="afc-jax check", delay=1.0)
-    if args.threads is not None and args.threads < 1:
-        print(f"afc-jax check: --threads: must be a positive integer, got {args.threads}", file=sys.stderr)
-        return 2
     analyser = Analyser(
         progress=bar.update if bar else None, details=args.details, distances=not args.no_distance, threads=args.threads
     )

@@ -203,6 +203,43 @@ def _tolerances(arrays: dict, axes) -> dict:
     return out
 
 
+def _gather_chunks(store, ranges, keys, compute, threads, progress, dask=None, flat=None):
+    """The results of every chunk ``(k, start, stop)`` of ``ranges``: its verified file where it is on disk,
+    else a Dask task (``dask(missing chunk numbers)`` -> placements computed; the workers write the files),
+    else ``compute(start)`` here, ``threads`` chunks at a time, each written as it comes. With ``flat`` (an
+    adaptive level), each chunk also holds the flat grid indices it answers, checked on reading. Returns
+    (results by chunk, placements computed by this run, placements read from disk)."""
+    keys = keys + (("flat",) if flat is not None else ())
+
+    def read(k, start, stop):
+        got = store.read_chunk(k, start, stop, keys)
+        return got if got is not None and (flat is None or np.array_equal(got["flat"], flat[start:stop])) else None
+
+    parts = {k: got for k, start, stop in ranges if (got := read(k, start, stop)) is not None}
+    from_disk = sum(stop - start for k, start, stop in ranges if k in parts)
+    if progress:
+        progress(from_disk)
+    missing = [k for k, _, _ in ranges if k not in parts]
+    computed = 0
+    if dask is not None and missing:
+        computed = dask(missing)
+        for k, start, stop in ranges:
+            if k in missing:
+                parts[k] = read(k, start, stop)
+                if parts[k] is None:
+                    raise RuntimeError(f"{store.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
+    todo = [r for r in ranges if r[0] not in parts]
+    for (k, start, stop), res in zip(todo, map_in_threads(lambda r: compute(r[1]), todo, threads)):
+        if flat is not None:
+            res["flat"] = flat[start:stop]
+        store.write_chunk(k, start, stop, res)  # a chunk file exists only when complete
+        parts[k] = res
+        computed += stop - start
+        if progress:
+            progress(stop - start)
+    return parts, computed, from_disk
+
+
 def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, progress, scheduler, polish,
                   threads) -> dict:  # fmt: skip
     """``--adaptive``: ``afc_jax._adaptive.refine`` over the grid, each level solved in chunks that are stored
@@ -224,34 +261,19 @@ def _run_adaptive(spec, out: Path, scene, geo, axes, pl, size, samples_out, prog
             name = f"level_{len(levels):02d}"
             part = store.part(name)
             ranges = [(k, start, min(start + size, len(flat))) for k, start in enumerate(range(0, len(flat), size))]
-            got: dict[int, dict] = {}
-            for k, start, stop in ranges:
-                res = part.read_chunk(k, start, stop, keys + ("flat",))
-                if res is not None and np.array_equal(res["flat"], flat[start:stop]):
-                    got[k] = res
-            missing = [k for k, _, _ in ranges if k not in got]
-            if scheduler is not None and missing:
+            sub = Subset(pl, flat)
+            dask = None
+            if scheduler is not None:
                 from ._dask import run_chunks_on_dask
 
-                flats = {k: flat[start:stop] for k, start, stop in ranges if k in missing}
-                run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress,
-                                   digest=digest, part=name, flats=flats)  # fmt: skip
-                for k, start, stop in ranges:
-                    if k in missing:
-                        got[k] = part.read_chunk(k, start, stop, keys + ("flat",))
-                        if got[k] is None:
-                            raise RuntimeError(f"{part.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
-            sub = Subset(pl, flat)
-            todo = [r for r in ranges if r[0] not in got]
-            solve = lambda r: _compute_chunk(base, geo, static, sub, r[1], size)  # noqa: E731
-            for (k, start, stop), res in zip(todo, map_in_threads(solve, todo, threads)):
-                res["flat"] = flat[start:stop]
-                part.write_chunk(k, start, stop, res)
-                got[k] = res
-                if progress:
-                    progress(stop - start)
-            levels.append({"solved": int(len(flat)), "from_disk": int(sum(stop - start for k, start, stop in ranges
-                                                                           if k not in missing))})  # fmt: skip
+                def dask(missing):
+                    flats = {k: flat[start:stop] for k, start, stop in ranges if k in missing}
+                    return run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress,
+                                              digest=digest, part=name, flats=flats)  # fmt: skip
+
+            compute = lambda start: _compute_chunk(base, geo, static, sub, start, size)  # noqa: E731
+            got, _, from_disk = _gather_chunks(part, ranges, keys, compute, threads, progress, dask, flat)
+            levels.append({"solved": int(len(flat)), "from_disk": int(from_disk)})
             return {key: np.concatenate([got[k][key] for k, _, _ in ranges]) for key in keys}
 
         t0 = time.perf_counter()
@@ -287,35 +309,13 @@ def _run(store, spec, scene, geo, axes, pl, size, samples_out, progress, schedul
     static = static_axes(axes)
     ranges = [(k, start, min(start + size, P)) for k, start in enumerate(range(0, P, size))]
     t0 = time.perf_counter()
-    computed = 0
-    parts: dict[int, dict] = {}
-    for k, start, stop in ranges:
-        got = store.read_chunk(k, start, stop, keys)
-        if got is not None:
-            parts[k] = got
+    dask = None
     if scheduler is not None:  # every missing chunk as a task on a Dask cluster; workers write the files
         from ._dask import run_chunks_on_dask
 
-        missing = [k for k, _, _ in ranges if k not in parts]
-        if progress:
-            progress(P - sum(stop - start for k, start, stop in ranges if k in missing))
-        computed = run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress)
-        for k, start, stop in ranges:
-            if k in missing:
-                got = store.read_chunk(k, start, stop, keys)
-                if got is None:
-                    raise RuntimeError(f"{store.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
-                parts[k] = got
-    if progress and scheduler is None:
-        progress(sum(stop - start for k, start, stop in ranges if k in parts))
-    todo = [r for r in ranges if r[0] not in parts]
-    solve = lambda r: _compute_chunk(base, geo, static, pl, r[1], size)  # noqa: E731
-    for (k, start, stop), res in zip(todo, map_in_threads(solve, todo, threads)):
-        store.write_chunk(k, start, stop, res)  # a chunk file exists only when complete
-        parts[k] = res
-        computed += stop - start
-        if progress:
-            progress(stop - start)
+        dask = lambda missing: run_chunks_on_dask(scheduler, spec, out.resolve(), size, missing, progress)  # noqa: E731
+    compute = lambda start: _compute_chunk(base, geo, static, pl, start, size)  # noqa: E731
+    parts, computed, _ = _gather_chunks(store, ranges, keys, compute, threads, progress, dask)
     elapsed = time.perf_counter() - t0
     arrays = {key: np.concatenate([parts[k][key] for k, _, _ in ranges]) for key in keys}
     arrays = {key: v.reshape(shape + v.shape[1:]) for key, v in arrays.items()}

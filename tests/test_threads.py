@@ -46,3 +46,13 @@ def test_sweep_with_threads_equals_one_thread(tmp_path):
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     with pytest.raises(SpecError, match="threads: must be a positive integer"):
         run_sweep(spec, tmp_path / "bad", threads=0)
+
+
+def test_cli_threads_must_be_positive(tmp_path, capsys):
+    from afc_jax.cli import main
+
+    assert main(["check", "--threads", "0", str(ROOT / "examples" / "paper_case3.json")]) == 2
+    assert "afc-jax check: --threads: must be a positive integer, got 0" in capsys.readouterr().err
+    spec = ROOT / "sweeps" / "specs" / "case2_end_fingers.json"
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o"), "--threads", "-1"]) == 2
+    assert "afc-jax sweep: --threads: must be a positive integer, got -1" in capsys.readouterr().err
