@@ -29,7 +29,7 @@ from ._grasp import (
     sizes,
 )
 from ._linalg import rank
-from ._lp import INFEASIBLE, OPTIMAL, simplex
+from ._lp import INFEASIBLE, OPTIMAL, simplex_directions
 from ._scene import SceneBatch
 
 
@@ -153,29 +153,16 @@ def analyse_batch_impl(
     nd = t.shape[2]
     M = M1 - 1
     # first- and second-kind programs have different row counts (q + cC and qM). Where one kind would be
-    # padded by more than a third, they are solved apart, each unpadded; otherwise one solve is cheaper
-    # (measured: the 2D line3 sweep, 7 against 9 rows, runs 26% faster in one solve; 3D files gain apart).
+    # padded by more than a third, they are solved apart, each unpadded; otherwise in one solve. The 2q
+    # programs of one object (or of the group) share G and are solved in one tableau, one after another
+    # by the dual simplex method (``afc_jax._lp.simplex_directions``).
     R1, R2 = kind_rows(batch)
+    solve = functools.partial(simplex_directions, chunk=lp_chunk, careful=careful)
     if min(R1, R2) <= 0.75 * max(R1, R2):
-        st1, v1, _, it1, _ = simplex(
-            jnp.broadcast_to(G[:, :M, None, :R1], (B, M, nd, R1, N)).reshape(-1, R1, N),
-            t[:, :M, :, :R1].reshape(-1, R1),
-            chunk=lp_chunk,
-            careful=careful,
-        )
-        st2, v2, _, it2, _ = simplex(
-            jnp.broadcast_to(G[:, M, None, :R2], (B, nd, R2, N)).reshape(-1, R2, N),
-            t[:, M, :, :R2].reshape(-1, R2),
-            chunk=lp_chunk,
-            careful=careful,
-        )
+        st1, v1, it1 = solve(G[:, :M, :R1].reshape(-1, R1, N), t[:, :M, :, :R1].reshape(-1, nd, R1))
+        st2, v2, it2 = solve(G[:, M, :R2], t[:, M, :, :R2])
     else:
-        st, v, _, it, _ = simplex(
-            jnp.broadcast_to(G[:, :, None], (B, M1, nd, R, N)).reshape(-1, R, N),
-            t.reshape(-1, R),
-            chunk=lp_chunk,
-            careful=careful,
-        )
+        st, v, it = solve(G.reshape(-1, R, N), t.reshape(-1, nd, R))
         st, v, it = st.reshape(B, M1, nd), v.reshape(B, M1, nd), it.reshape(B, M1, nd)
         st1, v1, it1, st2, v2, it2 = st[:, :M], v[:, :M], it[:, :M], st[:, M], v[:, M], it[:, M]
     status = jnp.concatenate([st1.reshape(B, M, nd), st2.reshape(B, 1, nd)], axis=1)

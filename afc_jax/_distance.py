@@ -29,7 +29,7 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 from ._afc import kind_rows, lp_programs
 from ._grasp import normalise
 from ._linalg import solve
-from ._lp import OPTIMAL, simplex
+from ._lp import OPTIMAL, simplex_directions
 from ._quality import lp_values
 from ._scene import SceneBatch
 
@@ -153,8 +153,12 @@ def distance(batch: SceneBatch, norm: str = "l1", *, differentiable: bool = True
             Ga = jnp.concatenate([Gb, eye, -eye], axis=2)
             if differentiable:
                 z, ok = lp_values(Ga, tb, cost)
-            else:
-                st, z, _, _, _ = simplex(Ga, tb, cost=cost, careful=careful)
+            else:  # the 2q right-hand sides of one matrix in one tableau (dual simplex, costs >= 0)
+                Gk_a = Ga.reshape(B * K, nd, rows, -1)[:, 0]
+                st, z, _ = simplex_directions(
+                    Gk_a, tb.reshape(B * K, nd, rows), cost=cost.reshape(B * K, nd, -1)[:, 0], careful=careful
+                )
+                st, z = st.reshape(-1), z.reshape(-1)
                 ok = st == OPTIMAL
             t1 = jnp.sum(jnp.abs(tb), axis=1)
             d = jnp.where(t1 > 0, z / jnp.where(t1 > 0, t1, 1.0), 0.0)

@@ -4,7 +4,9 @@ Every program has the form
 
     minimise 1^T lam   subject to   G lam = t,   lam >= 0,
 
-with a small dense G (R x N).  The engine is a two-phase primal simplex method on a dense tableau,
+with a small dense G (R x N).  The analysis solves the 2q programs that share one G together with
+:func:`simplex_directions` (a dual simplex method over all right-hand sides in one tableau, each answer
+checked); the engine below it, and its fallback, is a two-phase primal simplex method on a dense tableau,
 written for a whole batch at once with the batch as the last (contiguous) axis, so every step is a
 handful of fused element-wise operations over the batch rather than a small LAPACK call per program
 (see ``docs/engine.md``).  Why simplex and not an interior point method: for programs
@@ -34,6 +36,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
+
 
 class Status(enum.IntEnum):
     """Result code of one program (an ``int``: arrays of codes compare with the members)."""
@@ -190,6 +193,213 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
     value = jnp.where(ok, jnp.sum(lam * c[0].T, axis=1), jnp.inf)
     lam = jnp.where(ok[:, None], lam, 0.0)
     return status, value, lam, it, basis.T
+
+
+class DirectionsResult(NamedTuple):
+    """What :func:`simplex_directions` returns for P programs, each with K right-hand sides."""
+
+    status: Int[Array, "P K"]
+    value: Float[Array, "P K"]
+    iterations: Int[Array, "P K"]
+
+
+def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost):
+    """Dual simplex for a chunk, all K right-hand sides of a program in one tableau. G: (B, R, N), t: (B, K, R).
+
+    The objective ``c^T lam`` (``cost`` (B, N) >= 0, default all ones) is the same for every right-hand
+    side, so a basis that is dual feasible (reduced costs >= 0) for one is dual feasible for all. The start
+    is the all-artificial basis with the artificials bounded to [0, 0]: its reduced costs are the costs
+    (>= 0), so no phase I is needed. Then,
+    right-hand side after right-hand side, the dual simplex method drives out every basic variable that
+    violates its bounds (a structural below 0, an artificial not at 0), each right-hand side starting from
+    the basis the previous one ended with. A right-hand side is optimal when no basic variable violates its
+    bounds, and infeasible when a violating row has no admissible entering column (that row of B^-1 is a
+    Farkas certificate, checked afterwards against the original data). An artificial that leaves is never
+    needed again (it is fixed at 0), so the artificial columns are not kept.
+    """
+    B, R, N = G.shape
+    K = t.shape[1]
+    dtype = G.dtype
+    scale = jnp.maximum(jnp.max(jnp.abs(G), axis=2), jnp.max(jnp.abs(t), axis=1))  # (B, R)
+    scale = jnp.where(scale > 0, scale, 1.0)
+    Gs = G / scale[:, :, None]
+    ts = t / scale[:, None, :]
+    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, B))
+    body = jnp.concatenate([jnp.transpose(Gs, (1, 2, 0)), jnp.transpose(ts, (2, 1, 0)), eye], axis=1)
+    c = jnp.ones((1, N, B), dtype) if cost is None else jnp.asarray(cost, dtype).T[None]
+    costs = jnp.concatenate([c, jnp.zeros((1, K + R, B), dtype)], axis=1)
+    # (R+1, N+K+R, B): columns are the structurals, the K right-hand sides and B^-1 (for certificates);
+    # row R holds the reduced costs and minus the values
+    T0 = jnp.concatenate([body, costs], axis=0)
+    iota_r = jnp.arange(R, dtype=jnp.int32)[:, None]
+    iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
+    row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
+    lanes = jnp.arange(B)
+
+    def cond(s):
+        return (s[0] < K * (max_iter + 1)) & jnp.any(s[3] < K)
+
+    def step(s):
+        n, T, basis, k, status, value, its, xs, bs, itk = s
+        kc = jnp.minimum(k, K - 1)
+        xk = jnp.take_along_axis(T[:R, N : N + K, :], kc[None, None, :], axis=1)[:, 0, :]  # (R, B): basic values
+        is_art = basis < 0
+        viol = jnp.where(is_art, jnp.abs(xk), -xk)
+        infeas = viol > tol_feas
+        any_inf = jnp.any(infeas, axis=0)
+        bland = itk >= bland_after
+        # leaving row: the largest violation (Dantzig); with Bland's rule, the smallest variable index
+        # (artificial of row r: N + r)
+        var = jnp.where(is_art, N + iota_r, basis)
+        r_dantzig = jnp.argmax(jnp.where(infeas, viol, -1.0), axis=0)
+        r_bland = jnp.argmin(jnp.where(infeas, var, N + R + 1), axis=0)
+        r = jnp.where(bland, r_bland, r_dantzig).astype(jnp.int32)
+        prow = jnp.take_along_axis(T, r[None, None, :], axis=0)[0]  # (N+K+R, B)
+        a = prow[:N]
+        b = jnp.take_along_axis(xk, r[None, :], axis=0)[0]
+        sg = jnp.where(b > 0, 1.0, -1.0).astype(dtype)  # > 0 only for an artificial above 0
+        cand = sg[None, :] * a > tol_piv
+        d = jnp.maximum(T[R, :N, :], 0.0)
+        ratio = jnp.where(cand, d / jnp.where(cand, sg[None, :] * a, 1.0), jnp.inf)
+        rmin = jnp.min(ratio, axis=0)
+        ties = ratio <= rmin[None, :] + 1e-12 * (1.0 + jnp.abs(rmin[None, :]))
+        j_dantzig = jnp.argmax(jnp.where(ties, jnp.abs(a), -1.0), axis=0)
+        j_bland = jnp.argmax(ties, axis=0)
+        j = jnp.where(bland, j_bland, j_dantzig).astype(jnp.int32)
+
+        active = k < K
+        no_col = ~jnp.isfinite(rmin)
+        finish_opt = active & ~any_inf
+        finish_inf = active & any_inf & no_col
+        finish_cap = active & any_inf & ~no_col & (itk >= max_iter)
+        pivoting = active & any_inf & ~no_col & (itk < max_iter)
+
+        colv = jnp.take_along_axis(T, j[None, None, :], axis=1)[:, 0, :]  # (R+1, B)
+        piv = jnp.where(pivoting, jnp.take_along_axis(a, j[None, :], axis=0)[0], 1.0)
+        f = jnp.where(pivoting[None, :], colv - (row_idx1 == r[None, :]).astype(dtype), 0.0)
+        T = T - f[:, None, :] * (prow / piv[None, :])[None, :, :]
+        basis = jnp.where(pivoting[None, :] & (iota_r == r[None, :]), j[None, :], basis)
+
+        fin = finish_opt | finish_inf | finish_cap
+        here = (iota_k == kc[None, :]) & fin[None, :]  # (K, B)
+        code = jnp.where(finish_opt, OPTIMAL, jnp.where(finish_inf, INFEASIBLE, MAX_ITER))
+        status = jnp.where(here, code[None, :], status)
+        value = jnp.where(here, -T[R, N + kc, lanes][None, :], value)
+        its = jnp.where(here, itk[None, :], its)
+        # optimal: the basic values; infeasible: the certificate u = sign * (row r of B^-1)
+        xs = jnp.where(here[:, None, :], jnp.where(finish_inf[None, :], sg[None, :] * prow[N + K :], xk)[None], xs)
+        bs = jnp.where(here[:, None, :], basis[None], bs)
+        itk = jnp.where(fin, 0, itk + pivoting.astype(jnp.int32))
+        return n + 1, T, basis, k + fin.astype(jnp.int32), status, value, its, xs, bs, itk
+
+    s0 = (
+        jnp.int32(0),
+        T0,
+        jnp.full((R, B), -1, jnp.int32),
+        jnp.zeros((B,), jnp.int32),
+        jnp.full((K, B), MAX_ITER, jnp.int32),
+        jnp.zeros((K, B), dtype),
+        jnp.zeros((K, B), jnp.int32),
+        jnp.zeros((K, R, B), dtype),
+        jnp.full((K, R, B), -1, jnp.int32),
+        jnp.zeros((B,), jnp.int32),
+    )
+    _, _, _, _, status, value, its, xs, bs, _ = jax.lax.while_loop(cond, step, s0)
+
+    # The basis matrix of each right-hand side's final basis: column i is the basic column of row i
+    # (Gs's column, or e_i for an artificial).
+    Gt = Gs.transpose(1, 2, 0)  # (R, N, B)
+    structural = bs >= 0  # (K, R, B)
+    Bm = jnp.where(
+        structural[:, None],
+        jnp.take_along_axis(jnp.broadcast_to(Gt[None], (K, R, N, B)), jnp.clip(bs, 0, N - 1)[:, None], axis=2),
+        jnp.eye(R, dtype=dtype)[None, :, :, None],
+    )  # (K, R, R, B)
+    # Optimal: the vertex (the basic structurals' values) must solve the original, equilibrated equations.
+    x = jnp.where(structural, jnp.maximum(xs, 0.0), 0.0)  # (K, R, B)
+    res = jnp.max(jnp.abs(jnp.sum(Bm * x[:, None], axis=2) - ts.transpose(1, 2, 0)), axis=1)  # (K, B)
+    bad_opt = (status == OPTIMAL) & ~(res <= tol_res)
+    # Infeasible: u = sign * (row r of B^-1) must satisfy u^T G <= 0 < u^T t on the original data.
+    u = xs
+    uG = jnp.sum(u[:, :, None, :] * Gt[None], axis=1)  # (K, N, B)
+    ut = jnp.sum(u * ts.transpose(1, 2, 0), axis=1)  # (K, B)
+    size = jnp.sum(jnp.abs(u), axis=1)
+    certified = (jnp.max(uG, axis=1) <= tol_res * size) & (ut >= tol_feas * size) & jnp.isfinite(size)
+    bad_inf = (status == INFEASIBLE) & ~certified
+    status = jnp.where(bad_opt | bad_inf, NUMERICAL, status)
+    value = jnp.where(status == OPTIMAL, value, jnp.inf)
+    return status.T, value.T, its.T
+
+
+def simplex_directions(
+    G,
+    t,
+    *,
+    chunk: int | None = None,
+    max_iter: int | None = None,
+    bland_after: int | None = None,
+    tol: dict | None = None,
+    careful: bool = False,
+    cost=None,
+) -> DirectionsResult:
+    """Traceable batched solve of ``min 1^T lam, G lam = t_k, lam >= 0`` for K right-hand sides per matrix.
+    G: (P, R, N), t: (P, K, R); ``cost`` (P, N), non-negative, replaces the 1s (``c^T lam``).
+    Returns a :class:`DirectionsResult` ((P, K) status, value, pivots).
+
+    The K programs of one G share one tableau and are solved by the dual simplex method one after another,
+    each from the basis the previous one ended with (``_solve_chunk_dual``); every optimal vertex is checked
+    against the equations and every infeasibility against its Farkas certificate, in float64 on the
+    original data (``NUMERICAL`` where a check fails). ``careful`` solves each (G, t_k) on its own with the
+    primal engine's careful settings (:func:`simplex`), the fallback for programs without a verdict.
+    """
+    P, R, N = G.shape
+    K = t.shape[1]
+    if careful:
+        out = simplex(
+            jnp.broadcast_to(G[:, None], (P, K, R, N)).reshape(-1, R, N),
+            t.reshape(-1, R),
+            careful=True,
+            tol=tol,
+            cost=None if cost is None else jnp.broadcast_to(cost[:, None], (P, K, N)).reshape(-1, N),
+        )
+        return DirectionsResult(out.status.reshape(P, K), out.value.reshape(P, K), out.iterations.reshape(P, K))
+    tol = {**default_tolerances(G.dtype), **(tol or {})}
+    max_iter = int(max_iter if max_iter is not None else 10 * (R + N) + 50)
+    bland_after = int(bland_after if bland_after is not None else 2 * (R + N))
+    chunk = int(max(1, min(chunk or auto_chunk_dual(R, N, K), P)))
+    nchunk = -(-P // chunk)
+    pad = nchunk * chunk - P
+    Gp = jnp.pad(G, ((0, pad), (0, 0), (0, 0)))
+    tp = jnp.pad(t, ((0, pad), (0, 0), (0, 0)))
+    cp = jnp.pad(jnp.ones((P, N), G.dtype) if cost is None else jnp.asarray(cost, G.dtype), ((0, pad), (0, 0)))
+    kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
+    if nchunk == 1:
+        out = _solve_chunk_dual(Gp, tp, cp, **kw)
+    else:
+        out = jax.lax.map(
+            lambda xs: _solve_chunk_dual(*xs, **kw),
+            (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, K, R), cp.reshape(nchunk, chunk, N)),
+        )
+        out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
+    status, value, its = (o[:P] for o in out)
+    # The few programs without a verdict (a failed check, the cap) are solved again by the primal engine
+    # in the same call: up to ``spare`` of them, so that a re-run (and its compilation) is rarely needed.
+    spare = max(8, -(-P * K // 64))
+    flat = unfinished(status.reshape(-1))
+    (idx,) = jnp.nonzero(flat, size=spare, fill_value=P * K)
+    take = jnp.minimum(idx, P * K - 1)
+    again = simplex(G[take // K], t.reshape(-1, R)[take], tol=tol, cost=None if cost is None else cost[take // K])
+    use = (idx < P * K) & ~unfinished(again.status)
+    where = jnp.where(use, idx, P * K)  # out of range: dropped
+    status = status.reshape(-1).at[where].set(again.status, mode="drop").reshape(P, K)
+    value = value.reshape(-1).at[where].set(again.value, mode="drop").reshape(P, K)
+    its = its.reshape(-1).at[where].set(again.iterations, mode="drop").reshape(P, K)
+    return DirectionsResult(status, value, its)
+
+
+def auto_chunk_dual(R: int, N: int, K: int) -> int:
+    """Tableaux per dual simplex loop (measured on a 2-core CPU: about 16 for 2D and 3D programs alike)."""
+    return 16
 
 
 def auto_chunk(R: int, N: int) -> int:

@@ -5,7 +5,7 @@ import pytest
 from scipy.optimize import linprog
 
 import afc_jax
-from afc_jax import INFEASIBLE, MAX_ITER, OPTIMAL, solve_lp
+from afc_jax import INFEASIBLE, MAX_ITER, NUMERICAL, OPTIMAL, solve_lp
 
 
 def random_programs(rng, P, R, N):
@@ -92,3 +92,59 @@ def test_float32_programs():
     both = (s64 == OPTIMAL) & (s32 == OPTIMAL)
     np.testing.assert_allclose(np.asarray(r32.value)[both], np.asarray(r64.value)[both], rtol=1e-3, atol=1e-4)
     assert afc_jax.NUMERICAL not in set(np.unique(s64))
+
+
+def _directions_programs(rng, P, K, R, N):
+    """P matrices with K right-hand sides each (random_programs' degeneracies, shared G)."""
+    G, _ = random_programs(rng, P, R, N)
+    x = np.abs(rng.normal(size=(P, K, N))) * (rng.random((P, K, N)) < 0.5)
+    t = np.einsum("prn,pkn->pkr", G, x)
+    t[:, 1::3] = rng.normal(size=t[:, 1::3].shape)  # mostly infeasible
+    t[::4, :, :2] = 0.0
+    t[::5, 2] = 0.0  # a zero right-hand side
+    t[::11, :, -1] = 0.0  # (G's zero rows)
+    return G, t
+
+
+@pytest.mark.parametrize("R,N,K", [(7, 10, 6), (9, 10, 6), (12, 30, 12), (18, 64, 12)])
+def test_directions_against_highs(R, N, K):
+    """The dual simplex over K right-hand sides gives HiGHS's verdicts and values, each certified."""
+    import jax
+
+    from afc_jax._lp import simplex_directions
+
+    rng = np.random.default_rng(R * 1000 + N + K)
+    G, t = _directions_programs(rng, 60, K, R, N)
+    with jax.enable_x64(True):
+        res = jax.jit(simplex_directions)(np.asarray(G, np.float64), np.asarray(t, np.float64))
+    status, value = np.asarray(res.status), np.asarray(res.value)
+    assert status.shape == (60, K)
+    assert set(np.unique(status)) <= {OPTIMAL, INFEASIBLE}
+    for p in range(len(G)):
+        for k in range(K):
+            ref = linprog(np.ones(N), A_eq=G[p], b_eq=t[p, k], bounds=(0, None), method="highs")
+            assert (ref.status == 0) == (status[p, k] == OPTIMAL), (p, k)
+            if ref.status == 0:
+                assert value[p, k] == pytest.approx(ref.fun, rel=1e-7, abs=1e-9)
+            else:
+                assert np.isinf(value[p, k])
+
+
+def test_directions_checks_catch_a_wrong_tableau_decision():
+    """Tolerances that make the tableau decide wrongly give NUMERICAL (no verdict), never a wrong one:
+    a loose feasibility tolerance accepts negative basic values (the residual check fails), a loose pivot
+    tolerance ignores admissible entering columns (the Farkas certificate fails)."""
+    import jax
+
+    from afc_jax._lp import default_tolerances, simplex_directions
+
+    rng = np.random.default_rng(5)
+    G, t = _directions_programs(rng, 40, 6, 9, 10)
+    with jax.enable_x64(True):
+        exact = simplex_directions(np.asarray(G), np.asarray(t))
+        for loose in (dict(tol_feas=0.3), dict(tol_piv=0.3)):
+            res = simplex_directions(np.asarray(G), np.asarray(t), tol={**default_tolerances(np.float64), **loose})
+            st = np.asarray(res.status)
+            decided = st <= INFEASIBLE
+            assert (st == NUMERICAL).any(), loose
+            np.testing.assert_array_equal(st[decided], np.asarray(exact.status)[decided])
