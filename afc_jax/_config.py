@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import os
+import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -55,18 +56,31 @@ def host_threads() -> int:
     return max(1, min(n, 8))
 
 
-def map_in_threads(fn: Callable, items: Iterable, threads: int) -> Iterator:
+_FIRST_CALLS = threading.Lock()  # held by the first call of each shape: one compilation at a time
+
+
+def map_in_threads(fn: Callable, items: Iterable, threads: int, key: Callable | None = None) -> Iterator:
     """``fn`` over ``items`` in order, with up to ``threads`` calls running at once (a thread pool; at most
     2 x threads items taken ahead, so that a long list is not built in memory). Each call runs with the
-    caller's 64-bit setting (``jax.enable_x64`` is thread-local)."""
+    caller's 64-bit setting (``jax.enable_x64`` is thread-local). ``key(item)`` names the compiled shape an
+    item needs: until a call of that shape has finished, calls of new shapes run one at a time, so that
+    no two threads compile (and write to the persistent cache) at once. (Two threads compiling at once
+    aborted the process once in jax 0.10's cache writer.)"""
     if threads <= 1:
         yield from map(fn, items)
         return
     x64 = bool(jax.config.jax_enable_x64)
+    done: set = set()
 
     def run(item):
         with jax.enable_x64(x64):
-            return fn(item)
+            k = None if key is None else key(item)
+            if key is None or k in done:
+                return fn(item)
+            with _FIRST_CALLS:
+                out = fn(item)
+            done.add(k)
+            return out
 
     with ThreadPoolExecutor(threads, thread_name_prefix="afc-jax") as pool:
         window: deque = deque()

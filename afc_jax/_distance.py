@@ -126,10 +126,15 @@ class Distance(eqx.Module):
     converged: Bool[ArrayLike, " B"]
 
 
-def distance(batch: SceneBatch, norm: str = "l1", *, differentiable: bool = True, careful: bool = False) -> Distance:
+def distance(
+    batch: SceneBatch, norm: str = "l1", *, differentiable: bool = True, careful: bool = False, need=None
+) -> Distance:
     """The distances to AFC (module docstring) of a padded batch: traceable; differentiable unless
     ``differentiable=False`` (which skips the dual solves of the LP sensitivities: for sweeps and reports).
-    ``careful``: the LP engine's fallback settings, for programs that did not converge (``converged``)."""
+    ``careful``: the LP engine's fallback settings, for programs that did not converge (``converged``).
+    ``need``: optionally ``(first (B, M, 2q), second (B, 2q))`` booleans, the directions whose program is
+    not known to be feasible (status not OPTIMAL in the analysis); the others have D_k = 0 exactly (a
+    feasible lam leaves no residual) and are not solved."""
     if norm not in ("l1", "l2"):
         raise ValueError(f"distance: norm must be 'l1' or 'l2', got {norm!r}")
     unit, _ = jax.vmap(lambda s: normalise(s, pow2=False))(batch)
@@ -165,6 +170,8 @@ def distance(batch: SceneBatch, norm: str = "l1", *, differentiable: bool = True
             status = jnp.where(ok | (t1 == 0), CONVERGED, NOT_CONVERGED)
         return d.reshape(B, K, nd), status.reshape(B, K, nd)
 
+    if need is not None:  # a zero right-hand side: D_k = 0, solved at once
+        t = t * jnp.concatenate([need[0], need[1][:, None]], axis=1)[..., None].astype(t.dtype)
     d1, s1 = solve_kind(G[:, :M], t[:, :M], R1)
     d2, s2 = solve_kind(G[:, M:], t[:, M:], R2)
     mask = batch.object_mask

@@ -97,6 +97,24 @@ class LPResult(eqx.Module):
         return (self.status == OPTIMAL) | (self.status == INFEASIBLE)
 
 
+def _first(mask):
+    """Index of the first True along axis 0 (0 where there is none, like ``jnp.argmax``): a plain
+    min-reduce, which XLA's CPU backend vectorises (a variadic arg-reduce it does not: 3-5x slower)."""
+    n = mask.shape[0]
+    idx = jnp.min(jnp.where(mask, jnp.arange(n, dtype=jnp.int32)[:, None], n), axis=0)
+    return jnp.where(idx < n, idx, 0)
+
+
+def _argmax0(x):
+    """``jnp.argmax(x, axis=0)`` (the first maximum) for arrays without NaN, as two plain reduces."""
+    return _first(x >= jnp.max(x, axis=0)[None])
+
+
+def _argmin0(x):
+    """``jnp.argmin(x, axis=0)`` (the first minimum) for arrays without NaN, as two plain reduces."""
+    return _first(x <= jnp.min(x, axis=0)[None])
+
+
 def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res):
     """Two-phase simplex for a chunk. G: (B, R, N), t: (B, R); ``cost`` (B, N) >= 0, default all ones."""
     B, R, N = G.shape
@@ -132,7 +150,7 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
         neg = (d < -tol_cost) & ~blocked
         any_neg = jnp.any(neg, axis=0)
         bland = it >= bland_after
-        j = jnp.where(bland, jnp.argmax(neg, axis=0), jnp.argmin(d, axis=0)).astype(jnp.int32)
+        j = jnp.where(bland, _first(neg), _argmin0(d)).astype(jnp.int32)
 
         w = -T[R + 1, N, :]
         p1_end = (phase == 1) & (~any_neg | (w <= tol_feas))
@@ -154,8 +172,8 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
         ratio = jnp.where(forced, -1.0, ratio)
         rmin = jnp.min(ratio, axis=0)
         ties = ratio <= rmin[None, :] + 1e-12 * (1.0 + jnp.abs(rmin[None, :]))
-        l_dantzig = jnp.argmax(jnp.where(ties, jnp.abs(a), -1.0), axis=0)
-        l_bland = jnp.argmin(jnp.where(ties, basis, N + 1), axis=0)
+        l_dantzig = _argmax0(jnp.where(ties, jnp.abs(a), -1.0))
+        l_bland = _argmin0(jnp.where(ties, basis, N + 1))
         l = jnp.where(bland, l_bland, l_dantzig).astype(jnp.int32)
         # A column with no admissible pivot cannot improve (both objectives are bounded below), so its
         # negative reduced cost is rounding noise: it is blocked until the next real pivot.
@@ -220,6 +238,12 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
     B, R, N = G.shape
     K = t.shape[1]
     dtype = G.dtype
+    # A zero right-hand side (a padded object, a direction the caller does not need) is optimal at 0 with
+    # no pivot: those go first (the others keep their order) and a lane starts after them.
+    nonzero = jnp.any(t != 0, axis=2)  # (B, K)
+    perm = jnp.argsort(nonzero.astype(jnp.int32), axis=1, stable=True)
+    t = jnp.take_along_axis(t, perm[:, :, None], axis=1)
+    k0 = K - jnp.sum(nonzero, axis=1).astype(jnp.int32)  # (B,): the first non-zero one
     scale = jnp.maximum(jnp.max(jnp.abs(G), axis=2), jnp.max(jnp.abs(t), axis=1))  # (B, R)
     scale = jnp.where(scale > 0, scale, 1.0)
     Gs = G / scale[:, :, None]
@@ -251,8 +275,8 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
         # leaving row: the largest violation (Dantzig); with Bland's rule, the smallest variable index
         # (artificial of row r: N + r)
         var = jnp.where(is_art, N + iota_r, basis)
-        r_dantzig = jnp.argmax(jnp.where(infeas, viol, -1.0), axis=0)
-        r_bland = jnp.argmin(jnp.where(infeas, var, N + R + 1), axis=0)
+        r_dantzig = _argmax0(jnp.where(infeas, viol, -1.0))
+        r_bland = _argmin0(jnp.where(infeas, var, N + R + 1))
         r = jnp.where(bland, r_bland, r_dantzig).astype(jnp.int32)
         prow = jnp.take_along_axis(T, r[None, None, :], axis=0)[0]  # (N+K+R, B)
         a = prow[:N]
@@ -263,8 +287,8 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
         ratio = jnp.where(cand, d / jnp.where(cand, sg[None, :] * a, 1.0), jnp.inf)
         rmin = jnp.min(ratio, axis=0)
         ties = ratio <= rmin[None, :] + 1e-12 * (1.0 + jnp.abs(rmin[None, :]))
-        j_dantzig = jnp.argmax(jnp.where(ties, jnp.abs(a), -1.0), axis=0)
-        j_bland = jnp.argmax(ties, axis=0)
+        j_dantzig = _argmax0(jnp.where(ties, jnp.abs(a), -1.0))
+        j_bland = _first(ties)
         j = jnp.where(bland, j_bland, j_dantzig).astype(jnp.int32)
 
         active = k < K
@@ -287,8 +311,11 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
         value = jnp.where(here, -T[R, N + kc, lanes][None, :], value)
         its = jnp.where(here, itk[None, :], its)
         # optimal: the basic values; infeasible: the certificate u = sign * (row r of B^-1)
-        xs = jnp.where(here[:, None, :], jnp.where(finish_inf[None, :], sg[None, :] * prow[N + K :], xk)[None], xs)
-        bs = jnp.where(here[:, None, :], basis[None], bs)
+        # (scattered: only the finishing lanes write; a select over all K would cost as much as a pivot)
+        kk = jnp.where(fin, kc, K)  # out of range: dropped
+        snap = jnp.where(finish_inf[None, :], sg[None, :] * prow[N + K :], xk)  # (R, B)
+        xs = xs.at[kk, lanes].set(snap.T, mode="drop")
+        bs = bs.at[kk, lanes].set(basis.T, mode="drop")
         itk = jnp.where(fin, 0, itk + pivoting.astype(jnp.int32))
         return n + 1, T, basis, k + fin.astype(jnp.int32), status, value, its, xs, bs, itk
 
@@ -296,15 +323,16 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
         jnp.int32(0),
         T0,
         jnp.full((R, B), -1, jnp.int32),
-        jnp.zeros((B,), jnp.int32),
-        jnp.full((K, B), MAX_ITER, jnp.int32),
+        k0,
+        jnp.where(iota_k < k0[None, :], OPTIMAL, MAX_ITER).astype(jnp.int32),
         jnp.zeros((K, B), dtype),
         jnp.zeros((K, B), jnp.int32),
-        jnp.zeros((K, R, B), dtype),
-        jnp.full((K, R, B), -1, jnp.int32),
+        jnp.zeros((K, B, R), dtype),
+        jnp.full((K, B, R), -1, jnp.int32),
         jnp.zeros((B,), jnp.int32),
     )
     _, _, _, _, status, value, its, xs, bs, _ = jax.lax.while_loop(cond, step, s0)
+    xs, bs = jnp.swapaxes(xs, 1, 2), jnp.swapaxes(bs, 1, 2)  # (K, R, B)
 
     # The basis matrix of each right-hand side's final basis: column i is the basic column of row i
     # (Gs's column, or e_i for an artificial).
@@ -328,7 +356,8 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
     bad_inf = (status == INFEASIBLE) & ~certified
     status = jnp.where(bad_opt | bad_inf, NUMERICAL, status)
     value = jnp.where(status == OPTIMAL, value, jnp.inf)
-    return status.T, value.T, its.T
+    back = jnp.argsort(perm, axis=1)  # to the caller's order of right-hand sides
+    return tuple(jnp.take_along_axis(x.T, back, axis=1) for x in (status, value, its))
 
 
 def simplex_directions(
@@ -366,7 +395,7 @@ def simplex_directions(
     tol = {**default_tolerances(G.dtype), **(tol or {})}
     max_iter = int(max_iter if max_iter is not None else 10 * (R + N) + 50)
     bland_after = int(bland_after if bland_after is not None else 2 * (R + N))
-    chunk = int(max(1, min(chunk or auto_chunk_dual(R, N, K), P)))
+    chunk = int(max(1, min(chunk or (auto_chunk_dual(R, N, K) if _on_cpu() else P), P)))
     nchunk = -(-P // chunk)
     pad = nchunk * chunk - P
     Gp = jnp.pad(G, ((0, pad), (0, 0), (0, 0)))
@@ -397,9 +426,22 @@ def simplex_directions(
     return DirectionsResult(status, value, its)
 
 
+def _on_cpu() -> bool:
+    """Whether the default backend is the CPU. The chunk sizes are tuned for it: one core runs a call's
+    loops one after another, so small chunks waste least on their slowest program. An accelerator runs
+    the lanes of one loop in parallel, so there every program of a call goes into one loop (untested here:
+    no GPU was available)."""
+    return jax.default_backend() == "cpu"
+
+
 def auto_chunk_dual(R: int, N: int, K: int) -> int:
-    """Tableaux per dual simplex loop (measured on a 2-core CPU: about 16 for 2D and 3D programs alike)."""
-    return 16
+    """Tableaux per dual simplex loop: the largest power of two from 2 to 16 with at most about 20,000
+    tableau entries per loop (measured on a 2-core CPU: 16 for three discs or three spheres, 8 and 4 for
+    the larger 3D programs of the mixed file, which run 3-4x slower at 16)."""
+    c = 16
+    while c > 2 and c * (R + 1) * (N + K + R) > 20000:
+        c //= 2
+    return c
 
 
 def auto_chunk(R: int, N: int) -> int:
@@ -435,7 +477,7 @@ def simplex(
     tol = {**default_tolerances(G.dtype), **(tol or {})}
     max_iter = int(max_iter if max_iter is not None else 10 * (R + N) + 50)
     bland_after = int(bland_after if bland_after is not None else 2 * (R + N))
-    chunk = int(max(1, min(chunk or auto_chunk(R, N), P)))
+    chunk = int(max(1, min(chunk or (auto_chunk(R, N) if _on_cpu() else P), P)))
     nchunk = -(-P // chunk)
     pad = nchunk * chunk - P
     Gp = jnp.pad(G, ((0, pad), (0, 0), (0, 0)))

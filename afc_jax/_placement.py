@@ -30,6 +30,7 @@ from jaxtyping import ArrayLike, Bool, Float, Int
 from . import _surface
 from ._afc import analyse_batch_impl
 from ._distance import distance, margin
+from ._lp import OPTIMAL
 from ._scene import SceneBatch, pack
 from ._surface import Surfaces
 
@@ -170,7 +171,7 @@ def solve_placements(base, geo, values, axes, careful=False):
         undecided=undecided,
     )
     if geo.margins:
-        dist = distance(batch, differentiable=False)
+        dist = distance(batch, differentiable=False, need=(res.status_first != OPTIMAL, res.status_second != OPTIMAL))
         out["margin_first"] = margin(res.first_kind, res.quality_first_unitless, dist.first)
         out["margin_second"] = margin(res.second_kind, res.quality_second_unitless, dist.second)
     return out

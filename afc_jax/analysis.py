@@ -17,11 +17,13 @@ from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
 from ._contacts import model_sizes
 from ._driver import solve_with_careful_rerun
-from ._lp import Status, unfinished
+from ._lp import OPTIMAL, Status, unfinished
 from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes
 
 CHUNK_SCENES = 4096
-_distance_batch = jax.jit(lambda b, careful: distance(b, differentiable=False, careful=careful), static_argnums=1)
+_distance_batch = jax.jit(
+    lambda b, need, careful: distance(b, differentiable=False, careful=careful, need=need), static_argnums=2
+)
 
 _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_per_object", "z_first", "status_first")
 
@@ -71,6 +73,7 @@ def _rows(res: AFCResult, part: list[int], scenes, details: bool = True) -> list
         row["undecided"] = undecided[b]
         if undecided[b] and not details:
             row["status_first"], row["status_second"] = st1[b].tolist(), st2[b].tolist()
+        row["_need"] = (st1[b] != OPTIMAL, st2[b] != OPTIMAL)  # for the distances; removed by finish
         m = scenes[k].m
         for name in _PER_OBJECT:
             if name in row:
@@ -138,7 +141,8 @@ class Analyser:
         out: list = [None] * len(idx)
         pos = {int(k): j for j, k in enumerate(idx)}
         solve = lambda pb: (pb[0], jax.device_get(analyse_batch(pb[1], careful=careful)))  # noqa: E731
-        for part, res in map_in_threads(solve, self._batches([int(k) for k in idx]), self.threads):
+        batches = self._batches([int(k) for k in idx])
+        for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
                 out[pos[k]] = row
             if self.progress is not None and not careful:
@@ -154,26 +158,26 @@ class Analyser:
 
         def solve(pb):
             part, batch = pb
-            d = jax.device_get(_distance_batch(batch, False))
+            need = _needed_directions(out, part, batch)
+            d = jax.device_get(_distance_batch(batch, need, False))
             if not np.all(d.converged[: len(part)]):
-                again = jax.device_get(_distance_batch(batch, True))
+                again = jax.device_get(_distance_batch(batch, need, True))
                 d = jax.tree_util.tree_map(
                     lambda a, b: np.where(np.reshape(d.converged, (-1,) + (1,) * (a.ndim - 1)), a, b), d, again
                 )
             return part, d
 
-        for part, d in map_in_threads(solve, self._batches(idx), self.threads):
+        for part, d in map_in_threads(solve, self._batches(idx), self.threads, key=_shape_key):
             for b, k in enumerate(part):
                 row, m = out[k], self.scenes[k].m
                 if not d.converged[b]:  # still unfinished: no distance rather than a wrong one
                     row["distance_first"] = row["distance_second"] = None
                     row["distance_first_per_object"] = [None] * m
                     continue
-                # the LP verdict is the truth: where a kind holds its distance is 0 (D itself is below
-                # 1e-6 there, docs/model.md)
+                # the LP verdict is the truth: where a kind holds its distance is 0 (only the directions
+                # the analysis did not find feasible were solved; the others have D_k = 0 exactly)
                 per = np.where(row["first_per_object"], 0.0, np.asarray(d.first_per_object[b, :m]))
                 row["distance_first_per_object"] = per.tolist()
-                row["distance_first_raw"], row["distance_second_raw"] = float(d.first[b]), float(d.second[b])
                 row["distance_first"] = 0.0 if row["first_kind"] else float(d.first[b])
                 row["distance_second"] = 0.0 if row["second_kind"] else float(d.second[b])
 
@@ -182,6 +186,8 @@ class Analyser:
         out = solve_with_careful_rerun(self._solve, len(self.scenes), lambda rows: [r["undecided"] for r in rows])
         if self.distances:
             self._distances(out)
+        for row in out:
+            row.pop("_need", None)
         return out
 
 
@@ -201,6 +207,26 @@ def analyse_arrays(
     for s in scenes:
         an.add(s)
     return an.finish()
+
+
+def _shape_key(part_batch) -> tuple:
+    """The compiled shape a (part, batch) item of ``Analyser._batches`` needs."""
+    batch = part_batch[1]
+    return (batch.dim, batch.friction_edges, batch.masses.shape, batch.finger_mu.shape, batch.contact_mu.shape)
+
+
+def _needed_directions(rows: list[dict], part: list[int], batch) -> tuple[np.ndarray, np.ndarray]:
+    """The directions of a distance batch whose program was not found feasible (``distance``'s ``need``):
+    (B, M, 2q) and (B, 2q); padded objects and the chunk's padding scenes need none."""
+    B, M = batch.masses.shape
+    nd = 2 * model_sizes(batch.dim, batch.friction_edges)[0]
+    first, second = np.zeros((B, M, nd), bool), np.zeros((B, nd), bool)
+    for b, k in enumerate(part):
+        n1, n2 = rows[k]["_need"]
+        m = min(M, len(n1))
+        first[b, :m] = n1[:m]
+        second[b] = n2
+    return first, second
 
 
 def _verdict(holds: bool, decided: bool) -> bool | None:

@@ -229,7 +229,8 @@ def _gather_chunks(store, ranges, keys, compute, threads, progress, dask=None, f
                 if parts[k] is None:
                     raise RuntimeError(f"{store.chunk_path(k)}: the Dask task for chunk {k} left no valid file")
     todo = [r for r in ranges if r[0] not in parts]
-    for (k, start, stop), res in zip(todo, map_in_threads(lambda r: compute(r[1]), todo, threads)):
+    results = map_in_threads(lambda r: compute(r[1]), todo, threads, key=lambda r: r[2] - r[1])
+    for (k, start, stop), res in zip(todo, results):
         if flat is not None:
             res["flat"] = flat[start:stop]
         store.write_chunk(k, start, stop, res)  # a chunk file exists only when complete

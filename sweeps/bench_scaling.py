@@ -2,14 +2,15 @@
 grows (10^2..10^6), with the per-scene HiGHS loop measured in the same run. Writes
 results/scaling/scaling.json, results/scaling/scaling.md and results/scaling/scaling.png (log-log).
 
-    python sweeps/bench_scaling.py [--max-batch 1000000] [--per-m 20000] [--baseline 40]
+    python sweeps/bench_scaling.py [--max-batch 1000000] [--per-m 20000] [--per-m3 5000] [--baseline 40]
 
-Scenes: m unit discs in a line (mu = 1, consecutive discs touching), m + 2 fingers: one per disc and one
+Scenes (2D): m unit discs in a line (mu = 1, consecutive discs touching), m + 2 fingers: one per disc and one
 more on each end disc, every finger's rim angle drawn at random (a seeded ``samples`` sweep). Times are
 in-process ``afc_jax.sweep.run_sweep`` calls: ``cold`` includes tracing and compilation (first call of a
 shape), ``warm`` is the same sweep again. The HiGHS loop (tests/highs_oracle.py: numpy matrices and one
 ``scipy.optimize.linprog(method="highs")`` per program, all 2q(m+1) programs) runs on placements of the
-same sweep, rebuilt as full scenes by ``samples.jsonl``.
+same sweep, rebuilt as full scenes by ``samples.jsonl``. 3D (m = 1..4): m unit spheres in a line, two
+fingers on each at random azimuth and elevation, 8-edge pyramids (``--per-m3`` placements per row).
 """
 
 import argparse
@@ -36,6 +37,26 @@ def spec_for(m: int, samples: int, seed: int = 0) -> dict:
         {"name": f"a{f}", "kind": "finger_angle", "finger": f, "values": {"start": 0, "stop": 360, "num": 2}}
         for f in range(len(hosts))
     ]
+    return {"scene": s, "axes": axes, "samples": samples, "seed": seed}
+
+
+def spec3_for(m: int, samples: int, seed: int = 0) -> dict:
+    """m unit spheres in a line (consecutive ones touching, mu = 1, 8-edge pyramids), two fingers on each
+    at random azimuth and elevation."""
+    from bench_workloads import line_of
+
+    s = line_of(m, 3)
+    hosts = [i for i in range(m) for _ in range(2)]
+    s["fingers"] = [
+        {"object": i, "point": [s["objects"][i]["position"][0], 1.0, 0.0], "normal": [0.0, -1.0, 0.0], "mu": 1.0}
+        for i in hosts
+    ]
+    axes = []
+    for f in range(len(hosts)):
+        axes.append({"name": f"az{f}", "kind": "finger_azimuth", "finger": f,
+                     "values": {"start": 0, "stop": 360, "num": 360}})  # fmt: skip
+        axes.append({"name": f"el{f}", "kind": "finger_elevation", "finger": f,
+                     "values": {"start": -89, "stop": 89, "num": 179}})  # fmt: skip
     return {"scene": s, "axes": axes, "samples": samples, "seed": seed}
 
 
@@ -69,9 +90,31 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--max-batch", type=int, default=1_000_000)
     ap.add_argument("--per-m", type=int, default=20_000)
+    ap.add_argument("--per-m3", type=int, default=5_000, help="placements per 3D row")
     ap.add_argument("--baseline", type=int, default=40)
     args = ap.parse_args()
-    rows_m, rows_b = [], []
+    rows_m, rows_b, rows_3 = [], [], []
+    for m in range(1, 5):
+        cold, _, recs = timed(spec3_for(m, args.per_m3), samples_out=args.baseline)
+        warm, summary, _ = timed(spec3_for(m, args.per_m3, seed=1))
+        t_h, agree = highs(recs)
+        rows_3.append(
+            {
+                "m": m,
+                "fingers": 2 * m,
+                "programs_per_placement": 12 * (m + 1),
+                "placements": args.per_m3,
+                "cold_s": round(cold, 3),
+                "warm_s": round(warm, 3),
+                "us_per_placement_warm": round(1e6 * warm / args.per_m3, 2),
+                "highs_us_per_placement": round(1e6 * t_h, 1),
+                "ratio_warm": round(t_h * args.per_m3 / warm, 1),
+                "agreement_with_highs": agree,
+                "first_kind_fraction": round(summary["counts"]["first_kind"] / args.per_m3, 4),
+                "second_kind_fraction": round(summary["counts"]["second_kind"] / args.per_m3, 4),
+            }
+        )
+        print(rows_3[-1], flush=True)
     for m in range(1, 7):
         cold, _, recs = timed(spec_for(m, args.per_m), samples_out=args.baseline)
         warm, summary, _ = timed(spec_for(m, args.per_m, seed=1))
@@ -120,6 +163,7 @@ def main():
         "highs_us_per_placement_m3": round(1e6 * t_h3, 1),
         "by_objects": rows_m,
         "by_batch": rows_b,
+        "by_objects_3d": rows_3,
         "command": "python sweeps/bench_scaling.py",
     }
     (out / "scaling.json").write_text(json.dumps(result, indent=1) + "\n")
@@ -131,6 +175,18 @@ def main():
         f"| {r['m']} | {r['fingers']} | {r['programs_per_placement']} | {r['us_per_placement_warm']} | "
         f"{r['highs_us_per_placement']} | {r['ratio_warm']}x | {r['agreement_with_highs']} |"
         for r in rows_m
+    ]
+    md += [
+        "",
+        "3D: m unit spheres in a line, two fingers on each (random azimuth and elevation), 8-edge pyramids:",
+        "",
+        "| m | fingers | LPs per placement | afc-jax us/placement (warm) | HiGHS us/placement | ratio | agree |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    md += [
+        f"| {r['m']} | {r['fingers']} | {r['programs_per_placement']} | {r['us_per_placement_warm']} | "
+        f"{r['highs_us_per_placement']} | {r['ratio_warm']}x | {r['agreement_with_highs']} |"
+        for r in rows_3
     ]
     md += [
         "",
@@ -150,8 +206,11 @@ def main():
     ms = [r["m"] for r in rows_m]
     a.loglog(ms, [r["us_per_placement_warm"] for r in rows_m], "o-", label="afc-jax sweep (warm)")
     a.loglog(ms, [r["highs_us_per_placement"] for r in rows_m], "s--", label="per-scene HiGHS loop")
+    m3 = [r["m"] for r in rows_3]
+    a.loglog(m3, [r["us_per_placement_warm"] for r in rows_3], "^-", label="afc-jax, 3D spheres (2m fingers)")
+    a.loglog(m3, [r["highs_us_per_placement"] for r in rows_3], "v--", label="HiGHS loop, 3D spheres")
     a.set_xticks(ms, [str(x) for x in ms])
-    a.set_xlabel("objects m (m + 2 fingers)")
+    a.set_xlabel("objects m (2D: m + 2 fingers)")
     a.set_ylabel("time per placement (us)")
     a.legend(fontsize=8)
     a.grid(alpha=0.3, which="both")

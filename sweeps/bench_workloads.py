@@ -126,13 +126,14 @@ def run(cmd: list[str], cache: str, stdout=subprocess.DEVNULL) -> float:
 
 
 def flops_per_scene(s: dict) -> float:
-    """Tableau entries x pivots (about 2 R per program: phase I and II) x 2 flops, summed over programs."""
+    """Tableau entries x pivots x 2 flops, summed over programs: the dual engine's tableau of R + 1 rows
+    and N + 2q + R columns, about R pivots per program (measured: 12.5 for R = 12 and 18)."""
     d = s["dim"]
     q, c, h = (3, 2, 2) if d == 2 else (6, 3, s.get("friction_edges", 8))
     m, n, r = len(s["objects"]), len(s["fingers"]), len(s["object_contacts"])
     N = (n + r) * h
     R1, R2 = q + c * r, q * m
-    return 2 * q * (m * (R1 + 2) * (N + 1) * 2 * R1 + (R2 + 2) * (N + 1) * 2 * R2) * 2
+    return 2 * q * (m * (R1 + 1) * (N + 2 * q + R1) * R1 + (R2 + 1) * (N + 2 * q + R2) * R2) * 2
 
 
 def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
@@ -252,7 +253,7 @@ def main(argv=None) -> int:
         )
     lines += [
         "",
-        "GFLOP/s implied: the flops a scene needs by the estimate (tableau entries x about 2R pivots x 2 per "
+        "GFLOP/s implied: the flops a scene needs by the estimate (tableau entries x about R pivots x 2 per "
         "program) times scenes per second; a 2-core CPU peaks near 40 GFLOP/s in float64, so the gap to the "
         "machine's limit is the ratio of the two.",
         "",

@@ -187,3 +187,24 @@ def test_check_json_reports_distance_and_margin(capsys):
     assert rec["second_kind"]["distance"] > 0 and rec["second_kind"]["margin"] == -rec["second_kind"]["distance"]
     scene = copy.deepcopy(gen.paper_case(2))
     assert afc_jax.check(scene, distances=False)["second_kind"].get("distance") is None
+
+
+def test_reported_distances_equal_the_full_computation(oracle_style):
+    """The report solves only the directions the analysis did not find feasible (the others have D_k = 0);
+    its distances equal those of every direction solved (``distance`` without ``need``)."""
+    scenes, reps = oracle_style
+    failing = [k for k, r in enumerate(reps) if not (r["first_kind"]["holds"] and r["second_kind"]["holds"])]
+    assert len(failing) > 50
+    for dim in (2, 3):
+        idx = [k for k in failing if scenes[k]["dim"] == dim][:40]
+        parsed = [afc_jax.parse_scene(scenes[k]) for k in idx]
+        h = {s.edges_per_contact for s in parsed}
+        idx = [k for k, s in zip(idx, parsed) if s.edges_per_contact == min(h)]
+        with jax.enable_x64(True):
+            d = jax.jit(lambda b: afc_jax.distance(b, differentiable=False))(
+                afc_jax.pack([afc_jax.parse_scene(scenes[k]) for k in idx])
+            )
+        for b, k in enumerate(idx):
+            for kind, full in (("first_kind", d.first), ("second_kind", d.second)):
+                if not reps[k][kind]["holds"]:
+                    assert reps[k][kind]["distance"] == pytest.approx(float(full[b]), rel=1e-9, abs=1e-12), (k, kind)

@@ -2,6 +2,7 @@
 variable, and its API still answers in float64 while the user's arrays stay float32."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -30,11 +31,26 @@ print(json.dumps({
     "x64": jax.config.jax_enable_x64,
     "dtypes": [str(x.dtype), str(jnp.zeros(2).dtype), str((x * 2).dtype)],
     "verdicts": [[r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]] for r in reports],
-    "one": one == reports[0],
+    "one": [one, reports[0]],
     "f32": [str(res.z_second.dtype), [bool(v) for v in res.first_kind], [bool(v) for v in res.second_kind],
             bool(jnp.all(jnp.isfinite(q.second))), str(q.second.dtype)],
 }))
 """
+
+
+def _same(a, b):
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _same(a[k], b[k])
+    elif isinstance(a, list):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _same(x, y)
+    elif isinstance(a, float) and not isinstance(b, bool):
+        assert math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-15), (a, b)
+    else:
+        assert a == b
 
 
 def test_import_changes_nothing_and_the_api_answers_in_float64():
@@ -53,7 +69,9 @@ def test_import_changes_nothing_and_the_api_answers_in_float64():
     assert out["dtypes"] == ["float32"] * 3
     ref = [json.loads(line) for line in cases.read_text().splitlines() if line.strip()]
     assert out["verdicts"] == [[r["first_kind"], r["per_object"], r["second_kind"]] for r in ref]
-    assert out["one"]
+    # check of one scene (a small padded batch) and analyse of the file (a large one) agree: verdicts
+    # exactly, values to rounding (XLA may fuse a batch's arithmetic differently for another batch size)
+    _same(*out["one"])
     # float32 in, float32 out: the paper's cases 1-3 (no, first only, both kinds)
     assert out["f32"] == ["float32", [False, True, True], [False, False, True], True, "float32"]
 
