@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import functools
 import os
-import threading
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import jax
 
@@ -56,16 +55,13 @@ def host_threads() -> int:
     return max(1, min(n, 8))
 
 
-_FIRST_CALLS = threading.Lock()  # held by the first call of each shape: one compilation at a time
-
-
 def map_in_threads(fn: Callable, items: Iterable, threads: int, key: Callable | None = None) -> Iterator:
     """``fn`` over ``items`` in order, with up to ``threads`` calls running at once (a thread pool; at most
     2 x threads items taken ahead, so that a long list is not built in memory). Each call runs with the
     caller's 64-bit setting (``jax.enable_x64`` is thread-local). ``key(item)`` names the compiled shape an
-    item needs: until a call of that shape has finished, calls of new shapes run one at a time, so that
-    no two threads compile (and write to the persistent cache) at once. (Two threads compiling at once
-    aborted the process once in jax 0.10's cache writer.)"""
+    item needs: the first item of each shape runs in the calling thread, so that compilation (and the
+    write to the persistent cache) never happens in a worker thread and never two at once (with jax
+    0.10, compiling in pool threads crashed two test processes, once in the cache writer, once in XLA)."""
     if threads <= 1:
         yield from map(fn, items)
         return
@@ -74,18 +70,22 @@ def map_in_threads(fn: Callable, items: Iterable, threads: int, key: Callable | 
 
     def run(item):
         with jax.enable_x64(x64):
-            k = None if key is None else key(item)
-            if key is None or k in done:
-                return fn(item)
-            with _FIRST_CALLS:
-                out = fn(item)
-            done.add(k)
-            return out
+            return fn(item)
 
     with ThreadPoolExecutor(threads, thread_name_prefix="afc-jax") as pool:
         window: deque = deque()
         for item in items:
-            window.append(pool.submit(run, item))
+            k = None if key is None else key(item)
+            if key is not None and k not in done:  # a new shape: compiled here, in the calling thread
+                fut: Future = Future()
+                try:
+                    fut.set_result(fn(item))
+                except Exception as e:  # re-raised in order, like a pool future (Ctrl-C stops at once)
+                    fut.set_exception(e)
+                done.add(k)
+                window.append(fut)
+            else:
+                window.append(pool.submit(run, item))
             if len(window) >= 2 * threads:
                 yield window.popleft().result()
         while window:

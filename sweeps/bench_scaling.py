@@ -94,49 +94,30 @@ def main():
     ap.add_argument("--baseline", type=int, default=40)
     args = ap.parse_args()
     rows_m, rows_b, rows_3 = [], [], []
-    for m in range(1, 5):
-        cold, _, recs = timed(spec3_for(m, args.per_m3), samples_out=args.baseline)
-        warm, summary, _ = timed(spec3_for(m, args.per_m3, seed=1))
-        t_h, agree = highs(recs)
-        rows_3.append(
-            {
-                "m": m,
-                "fingers": 2 * m,
-                "programs_per_placement": 12 * (m + 1),
-                "placements": args.per_m3,
-                "cold_s": round(cold, 3),
-                "warm_s": round(warm, 3),
-                "us_per_placement_warm": round(1e6 * warm / args.per_m3, 2),
-                "highs_us_per_placement": round(1e6 * t_h, 1),
-                "ratio_warm": round(t_h * args.per_m3 / warm, 1),
-                "agreement_with_highs": agree,
-                "first_kind_fraction": round(summary["counts"]["first_kind"] / args.per_m3, 4),
-                "second_kind_fraction": round(summary["counts"]["second_kind"] / args.per_m3, 4),
-            }
-        )
-        print(rows_3[-1], flush=True)
-    for m in range(1, 7):
-        cold, _, recs = timed(spec_for(m, args.per_m), samples_out=args.baseline)
-        warm, summary, _ = timed(spec_for(m, args.per_m, seed=1))
-        t_h, agree = highs(recs)
-        rows_m.append(
-            {
-                "m": m,
-                "fingers": m + 2,
-                "programs_per_placement": 6 * (m + 1),
-                "placements": args.per_m,
-                "cold_s": round(cold, 3),
-                "warm_s": round(warm, 3),
-                "us_per_placement_warm": round(1e6 * warm / args.per_m, 2),
-                "highs_us_per_placement": round(1e6 * t_h, 1),
-                "ratio_warm": round(t_h * args.per_m / warm, 1),
-                "agreement_with_highs": agree,
-                "chunk": summary["chunk"],
-                "first_kind_fraction": round(summary["counts"]["first_kind"] / args.per_m, 4),
-                "second_kind_fraction": round(summary["counts"]["second_kind"] / args.per_m, 4),
-            }
-        )
-        print(rows_m[-1], flush=True)
+    for dim, ms, make, per, rows in ((3, range(1, 5), spec3_for, args.per_m3, rows_3),
+                                     (2, range(1, 7), spec_for, args.per_m, rows_m)):  # fmt: skip
+        for m in ms:
+            cold, _, recs = timed(make(m, per), samples_out=args.baseline)
+            warm, summary, _ = timed(make(m, per, seed=1))
+            t_h, agree = highs(recs)
+            rows.append(
+                {
+                    "m": m,
+                    "fingers": 2 * m if dim == 3 else m + 2,
+                    "programs_per_placement": (12 if dim == 3 else 6) * (m + 1),
+                    "placements": per,
+                    "cold_s": round(cold, 3),
+                    "warm_s": round(warm, 3),
+                    "us_per_placement_warm": round(1e6 * warm / per, 2),
+                    "highs_us_per_placement": round(1e6 * t_h, 1),
+                    "ratio_warm": round(t_h * per / warm, 1),
+                    "agreement_with_highs": agree,
+                    "chunk": summary["chunk"],
+                    "first_kind_fraction": round(summary["counts"]["first_kind"] / per, 4),
+                    "second_kind_fraction": round(summary["counts"]["second_kind"] / per, 4),
+                }
+            )
+            print(rows[-1], flush=True)
     _, _, recs = timed(spec_for(3, 1000, seed=7), samples_out=args.baseline)
     t_h3, _ = highs(recs)
     batch = 100
