@@ -47,3 +47,17 @@ def degenerate_family(rng, count: int) -> list[dict]:
         )
         for _ in range(count)
     ]
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _free_compiled_programs():
+    """Drop JAX's compiled programs after each test module. The suite compiles several hundred programs in
+    one process; XLA's CPU JIT keeps each one's code mapped, and the full suite crashed twice in
+    compilation near the same test (a process has at most vm.max_map_count = 65530 mappings here)."""
+    yield
+    import gc
+
+    import jax
+
+    jax.clear_caches()
+    gc.collect()
