@@ -19,7 +19,10 @@ def _dask_task(spec: dict, out: str, k: int, size: int, digest: str | None = Non
                flat=None) -> int:
     """One chunk on a worker: skip it if a verified file is on disk, else compute and write it (the driver
     holds the folder's lock; each worker writes only its own chunks). With ``part`` and ``flat``: chunk k of
-    an adaptive sweep's level (the placements at those flat indices). Returns placements done."""
+    an adaptive sweep's level (the placements at those flat indices). Returns the chunk's placement count.
+    The driver submits only chunks missing when the run began, so a file found here was written by an
+    earlier attempt of this same task (a worker that died after writing, before its result came back): those
+    placements were computed by this run too."""
     enable_compilation_cache()  # a restarted worker reuses the compiled solver
     _, geo, axes, samples, _ = load_spec(spec)
     store = SweepStore(out, digest or _spec_hash(spec))
@@ -32,7 +35,7 @@ def _dask_task(spec: dict, out: str, k: int, size: int, digest: str | None = Non
         start, stop = k * size, min((k + 1) * size, P)
     got = store.read_chunk(k, start, stop, keys)
     if got is not None and (flat is None or np.array_equal(got["flat"], flat)):
-        return 0
+        return stop - start
     res = recompute_chunk(spec, k, size, flat)
     if flat is not None:
         res["flat"] = np.asarray(flat, np.int64)

@@ -127,3 +127,18 @@ def test_adaptive_sweep_on_a_dask_cluster_equals_the_local_one(tmp_path):
     assert remote["evaluated"] == local["evaluated"] and remote["adaptive"]["levels"] == local["adaptive"]["levels"]
     assert len(list((tmp_path / "dask" / "chunks").rglob("chunk_*.npz"))) > 2
     same(tmp_path / "local", tmp_path / "dask")
+
+
+def test_a_task_run_again_after_its_worker_died_still_counts_its_chunk(reference, tmp_path):
+    """A worker can die after writing its chunk's file and before its result reaches the driver; Dask then
+    runs the task again. The second attempt finds the file, does not compute it again, and still reports
+    the chunk's placements (they were computed by this run), so ``computed_now`` stays exact."""
+    from afc_jax._dask import _dask_task
+
+    size = json.loads((reference / "sweep.json").read_text())["chunk"]
+    (tmp_path / "chunks").mkdir()  # the driver makes the folder before it submits tasks
+    first = _dask_task(SPEC, str(tmp_path), 1, size)
+    path = next((tmp_path / "chunks").glob("chunk_000001.npz"))
+    stamp = path.stat().st_mtime_ns
+    again = _dask_task(SPEC, str(tmp_path), 1, size)
+    assert first == again == min(size, 27000 - size) and path.stat().st_mtime_ns == stamp
