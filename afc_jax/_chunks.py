@@ -11,6 +11,7 @@ import numpy as np
 
 from . import distributed
 from ._adaptive import Subset
+from ._compiled import ShapeCache
 from ._config import float64
 from ._driver import solve_with_careful_rerun
 from ._placement import place_all as _place_all
@@ -29,7 +30,7 @@ def results(geo) -> tuple[str, ...]:
     return RESULTS + (MARGINS if geo.margins else ())
 
 
-_solve_placements = jax.jit(solve_placements, static_argnames=("axes", "careful"))
+_solve_placements = ShapeCache(solve_placements, "sweep chunk")
 
 
 def _solve(base, geo, vals, axes, careful=False):
@@ -37,15 +38,15 @@ def _solve(base, geo, vals, axes, careful=False):
     (``afc_jax.distributed.solve_sharded``; ``AFC_JAX_MULTI_DEVICE=0`` turns that off)."""
     if distributed.use_multi_device():
         return distributed.solve_sharded(base, geo, vals, axes, careful)
-    return _solve_placements(base, geo, vals, axes, careful=careful)
+    return _solve_placements(base, geo, vals, axes=axes, careful=careful)
 
 
-_place_batch = jax.jit(_place_all, static_argnames="axes")
+_place_batch = ShapeCache(_place_all, "place")
 
 
 def _placed_scenes(scene, base, geo, static_axes, vals) -> list[dict]:
     """Full scenes (dicts in the scene format) of the given placements, built with the same device code."""
-    placed = jax.device_get(_place_batch(base, geo, vals, static_axes))
+    placed = jax.device_get(_place_batch(base, geo, vals, axes=static_axes))
     return [unpack(placed, scene, b).to_json() for b in range(len(vals))]
 
 

@@ -12,7 +12,8 @@ from collections.abc import Callable, Sequence
 import jax
 import numpy as np
 
-from ._afc import AFCResult, analyse_batch
+from ._afc import AFCResult, analyse_batch_impl
+from ._compiled import ShapeCache
 from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
 from ._contacts import model_sizes
@@ -21,8 +22,9 @@ from ._lp import OPTIMAL, Status, unfinished
 from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes
 
 CHUNK_SCENES = 4096
-_distance_batch = jax.jit(
-    lambda b, need, careful: distance(b, differentiable=False, careful=careful, need=need), static_argnums=2
+_analyse_job = ShapeCache(analyse_batch_impl, "analyse")
+_distance_job = ShapeCache(
+    lambda b, need, careful: distance(b, differentiable=False, careful=careful, need=need), "distance"
 )
 
 _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_per_object", "z_first", "status_first")
@@ -140,7 +142,7 @@ class Analyser:
         """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time)."""
         out: list = [None] * len(idx)
         pos = {int(k): j for j, k in enumerate(idx)}
-        solve = lambda pb: (pb[0], jax.device_get(analyse_batch(pb[1], careful=careful)))  # noqa: E731
+        solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], careful=careful)))  # noqa: E731
         batches = self._batches([int(k) for k in idx])
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
@@ -159,9 +161,9 @@ class Analyser:
         def solve(pb):
             part, batch = pb
             need = _needed_directions(out, part, batch)
-            d = jax.device_get(_distance_batch(batch, need, False))
+            d = jax.device_get(_distance_job(batch, need, careful=False))
             if not np.all(d.converged[: len(part)]):
-                again = jax.device_get(_distance_batch(batch, need, True))
+                again = jax.device_get(_distance_job(batch, need, careful=True))
                 d = jax.tree_util.tree_map(
                     lambda a, b: np.where(np.reshape(d.converged, (-1,) + (1,) * (a.ndim - 1)), a, b), d, again
                 )

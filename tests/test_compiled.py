@@ -1,0 +1,38 @@
+"""A long session that analyses many shapes keeps a bounded number of compiled programs (each maps about
+1,000-2,000 regions of memory on the CPU backend; a Linux process may hold about 65,000)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+SCRIPT = """
+import gc, sys, afc_jax, afc_jax._compiled as c
+from afc_jax import io
+c.MAX_PROGRAMS = 2  # one shape's analysis and distance programs
+maps = lambda: sum(1 for _ in open("/proc/self/maps"))
+counts = []
+for name in sys.argv[1:]:
+    afc_jax.analyse(io.load_scenes(name))
+    gc.collect()
+    counts.append(maps())
+    assert c.programs_held() <= 2
+print(*counts)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="counts memory mappings in /proc (Linux)")
+def test_compiled_programs_of_evicted_shapes_release_their_memory():
+    files = ["cylinder_on_box", "hex_nut_on_box", "spheres2_four_fingers", "line3_three_fingers_second_kind",
+             "books_on_a_shelf"]  # fmt: skip
+    paths = [str(ROOT / "examples" / f"{f}.json") for f in files]
+    r = subprocess.run([sys.executable, "-c", SCRIPT, *paths], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    counts = [int(x) for x in r.stdout.split()]
+    # five shapes, one held at a time: after the first two the count stops growing (unbounded, each new
+    # shape adds 700-1,400 mappings to the highest count so far)
+    for i in range(2, len(counts)):
+        assert counts[i] < max(counts[:i]) + 300, counts
