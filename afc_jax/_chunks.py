@@ -30,7 +30,7 @@ def results(geo) -> tuple[str, ...]:
     return RESULTS + (MARGINS if geo.margins else ())
 
 
-_solve_placements = ShapeCache(solve_placements, "sweep chunk")
+_solve_placements = ShapeCache(solve_placements, "sweep chunk", exportable=True)
 
 
 def _solve(base, geo, vals, axes, careful=False):

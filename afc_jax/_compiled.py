@@ -10,16 +10,31 @@ call their jitted jobs through :class:`ShapeCache`: one fresh jitted wrapper per
 memory it maps, go with its wrapper. A shape needed again is traced again (and compiled again, or read
 from the persistent compilation cache where one is configured).
 
+Where a process owns its JAX set-up (the CLI, sweep tasks on Dask workers: :func:`enable_program_store`),
+a job marked ``exportable`` also keeps each shape's traced program on disk (``jax.export``, StableHLO):
+a later process loads it in about 0.2 s instead of tracing and lowering the job again (about 1 s for one
+shape of the analysis, 0.6 s for its distances), and the persistent compilation cache then serves the
+compiled code. A stored program is named by a digest of everything it depends on: afc_jax's source
+files, the jax and jaxlib versions, the backend, the job, its static arguments, the argument shapes and
+dtypes and the 64-bit setting; a file that does not load is ignored and written again.
+
 The public jitted functions (:func:`afc_jax.analyse_batch`, :func:`afc_jax.quality`, ...) are ordinary
 ``jax.jit`` functions: inside a user's own program, the user's JAX caches apply.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
+import hashlib
+import importlib
+import json
+import os
 import threading
+import uuid
 from collections import OrderedDict
 from collections.abc import Callable
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -29,6 +44,104 @@ MAX_PROGRAMS = 16
 
 _lock = threading.Lock()
 _programs: OrderedDict = OrderedDict()
+_store: Path | None = None
+_MAGIC = b"afc-jax program 1\n"
+
+
+def enable_program_store(path: str | os.PathLike | None) -> bool:
+    """Keep the traced programs of exportable jobs in ``path`` (``None`` turns it off). Needs the
+    ``flatbuffers`` package (jax.export's serialisation). Returns whether the store is on."""
+    global _store
+    if path is None:
+        _store = None
+        return False
+    try:
+        import flatbuffers  # noqa: F401  (jax.export's serialisation needs it)
+
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except (ImportError, OSError):
+        _store = None
+        return False
+    _store = Path(path)
+    return True
+
+
+@functools.cache
+def _source_digest() -> str:
+    """sha256 of afc_jax's Python sources: a stored program is valid only for the code that traced it."""
+    h = hashlib.sha256()
+    root = Path(__file__).parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _out_recipe(out) -> tuple[dict, list]:
+    """A job's output as (recipe, leaves): a dict of arrays, or a dataclass (an equinox Module) of arrays."""
+    if isinstance(out, dict):
+        return {"kind": "dict", "keys": list(out)}, list(out.values())
+    if dataclasses.is_dataclass(out):
+        names = [f.name for f in dataclasses.fields(out)]
+        cls = type(out)
+        return {"kind": "class", "class": f"{cls.__module__}:{cls.__qualname__}", "keys": names}, [
+            getattr(out, n) for n in names
+        ]
+    raise TypeError(f"{type(out).__name__}: an exportable job returns a dict or a dataclass of arrays")
+
+
+def _rebuild(recipe: dict, values) -> object:
+    kw = dict(zip(recipe["keys"], values))
+    if recipe["kind"] == "dict":
+        return kw
+    module, name = recipe["class"].split(":")
+    return getattr(importlib.import_module(module), name)(**kw)
+
+
+def _exported_entry(blob: bytes, recipe: dict) -> Callable:
+    from jax import export
+
+    call = jax.jit(export.deserialize(bytearray(blob)).call)
+    return lambda leaves: _rebuild(recipe, call(*leaves))
+
+
+def _load(path: Path) -> Callable | None:
+    try:
+        data = path.read_bytes()
+        if not data.startswith(_MAGIC):
+            return None
+        data = data[len(_MAGIC) :]
+        n = int.from_bytes(data[:8], "little")
+        recipe = json.loads(data[8 : 8 + n])
+        return _exported_entry(data[8 + n :], recipe)
+    except Exception:  # a damaged or foreign file: trace again and write it anew
+        return None
+
+
+def _export(fn, static: dict, tree, leaves, path: Path) -> Callable | None:
+    """Trace ``fn`` for these argument shapes, write it to ``path`` and return its entry (None: not
+    exportable here; the caller then jits ``fn`` as usual)."""
+    from jax import export
+
+    recipe: dict = {}
+
+    def flat(*xs):
+        r, vals = _out_recipe(fn(*jax.tree.unflatten(tree, xs), **static))
+        recipe.update(r)
+        return tuple(vals)
+
+    try:
+        blob = bytes(export.export(jax.jit(flat))(*leaves).serialize())
+    except Exception:
+        return None
+    header = json.dumps(recipe).encode()
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        tmp.write_bytes(_MAGIC + len(header).to_bytes(8, "little") + header + blob)
+        os.replace(tmp, path)
+    except OSError:  # a read-only cache: use the program, do not keep it
+        tmp.unlink(missing_ok=True)
+    return _exported_entry(blob, recipe)
 
 
 def _leaf_key(x):
@@ -42,9 +155,10 @@ class ShapeCache:
 
     ``cache(*args, **static)`` calls ``jax.jit(functools.partial(fn, **static))(*args)``."""
 
-    def __init__(self, fn: Callable, name: str | None = None):
+    def __init__(self, fn: Callable, name: str | None = None, *, exportable: bool = False):
         self.fn = fn
         self.name = name or getattr(fn, "__name__", "job")
+        self.exportable = exportable
 
     def __call__(self, *args, **static):
         leaves, tree = jax.tree.flatten(args)
@@ -56,13 +170,30 @@ class ShapeCache:
             bool(jax.config.jax_enable_x64),
         )
         with _lock:
-            jitted = _programs.pop(key, None)
-            if jitted is None:
-                jitted = jax.jit(functools.partial(self.fn, **static))
-            _programs[key] = jitted
-            while len(_programs) > MAX_PROGRAMS:
-                _programs.popitem(last=False)
-        return jitted(*args)
+            entry = _programs.pop(key, None)
+            if entry is not None:
+                _programs[key] = entry
+        if entry is None:
+            entry = self._entry(key, static, tree, leaves)
+            with _lock:
+                _programs[key] = entry
+                while len(_programs) > MAX_PROGRAMS:
+                    _programs.popitem(last=False)
+        return entry(leaves)
+
+    def _entry(self, key, static: dict, tree, leaves) -> Callable:
+        store = _store
+        if self.exportable and store is not None:
+            text = repr((key, jax.__version__, jax.lib.__version__, jax.default_backend(), _source_digest()))
+            if " at 0x" not in text:  # every part of the name is stable across processes
+                path = store / f"{self.name.replace(' ', '_')}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
+                entry = _load(path) if path.exists() else None
+                if entry is None:
+                    entry = _export(self.fn, static, tree, leaves, path)
+                if entry is not None:
+                    return entry
+        jitted = jax.jit(functools.partial(self.fn, **static))
+        return lambda leaves: jitted(*jax.tree.unflatten(tree, leaves))
 
 
 def programs_held() -> int:

@@ -29,8 +29,9 @@ def float64(fn):
 
 def enable_compilation_cache() -> None:
     """Persistent XLA cache (``$AFC_JAX_CACHE_DIR``, default ``~/.cache/afc-jax``; empty disables), for
-    processes that afc-jax owns (the CLI, sweep chunk tasks on Dask workers). It is left alone where the
-    process has configured a cache of its own."""
+    processes that afc-jax owns (the CLI, sweep chunk tasks on Dask workers), and the store of traced
+    programs in its ``programs/`` folder. It is left alone where the process has configured a cache of its
+    own."""
     path = os.environ.get("AFC_JAX_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "afc-jax"))
     if not path or jax.config.jax_compilation_cache_dir:
         return
@@ -39,7 +40,10 @@ def enable_compilation_cache() -> None:
         jax.config.update("jax_compilation_cache_dir", path)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
     except Exception:  # a cache is an optimisation only
-        pass
+        return
+    from ._compiled import enable_program_store
+
+    enable_program_store(os.path.join(path, "programs"))  # traced programs too (afc_jax._compiled)
 
 
 def host_threads() -> int:

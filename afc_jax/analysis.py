@@ -22,9 +22,9 @@ from ._lp import OPTIMAL, Status, unfinished
 from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes
 
 CHUNK_SCENES = 4096
-_analyse_job = ShapeCache(analyse_batch_impl, "analyse")
+_analyse_job = ShapeCache(analyse_batch_impl, "analyse", exportable=True)
 _distance_job = ShapeCache(
-    lambda b, need, careful: distance(b, differentiable=False, careful=careful, need=need), "distance"
+    lambda b, need, careful: distance(b, differentiable=False, careful=careful, need=need), "distance", exportable=True
 )
 
 _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_per_object", "z_first", "status_first")

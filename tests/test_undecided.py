@@ -20,7 +20,7 @@ def test_careful_settings_agree():
 
 
 def _fake(fail_careful):
-    real = analysis.analyse_batch
+    real = analysis._analyse_job  # the analysis job the host driver calls
 
     def fake(batch, careful=False):
         res = real(batch, careful=careful)
@@ -47,13 +47,13 @@ def _fake(fail_careful):
 
 
 def test_unfinished_program_is_rerun(monkeypatch):
-    monkeypatch.setattr(analysis, "analyse_batch", _fake(fail_careful=False))
+    monkeypatch.setattr(analysis, "_analyse_job", _fake(fail_careful=False))
     rep = afc_jax.analyse(scenes()[1:2])[0]  # case 2: the careful pass finishes it
     assert rep["first_kind"]["holds"] is True and "lp_warning" not in rep
 
 
 def test_still_unfinished_is_null_with_warning(monkeypatch):
-    monkeypatch.setattr(analysis, "analyse_batch", _fake(fail_careful=True))
+    monkeypatch.setattr(analysis, "_analyse_job", _fake(fail_careful=True))
     rep = afc_jax.analyse(scenes()[1:2])[0]
     assert rep["first_kind"]["holds"] is None
     assert rep["first_kind"]["per_object"][1] is None
