@@ -146,8 +146,19 @@ def distance(
 
     def solve_kind(Gk, tk, rows):  # Gk (B, K, R, N), tk (B, K, 2q, R)
         K = Gk.shape[1]
-        Gb = jnp.broadcast_to(Gk[:, :, None, :rows], (B, K, nd, rows, N)).reshape(-1, rows, N)
         tb = tk[..., :rows].reshape(-1, rows)
+        if norm == "l1" and not differentiable:  # the 2q right-hand sides of one matrix in one tableau
+            Gm = Gk[:, :, :rows].reshape(B * K, rows, N)  # (dual simplex, costs >= 0)
+            eye = jnp.broadcast_to(jnp.eye(rows, dtype=G.dtype), (B * K, rows, rows))
+            cost = jnp.concatenate([jnp.zeros((B * K, N), G.dtype), jnp.ones((B * K, 2 * rows), G.dtype)], axis=1)
+            st, z, _ = simplex_directions(
+                jnp.concatenate([Gm, eye, -eye], axis=2), tb.reshape(B * K, nd, rows), cost=cost, careful=careful
+            )
+            t1 = jnp.sum(jnp.abs(tb), axis=1)
+            d = jnp.where(t1 > 0, z.reshape(-1) / jnp.where(t1 > 0, t1, 1.0), 0.0)
+            status = jnp.where((st.reshape(-1) == OPTIMAL) | (t1 == 0), CONVERGED, NOT_CONVERGED)
+            return d.reshape(B, K, nd), status.reshape(B, K, nd)
+        Gb = jnp.broadcast_to(Gk[:, :, None, :rows], (B, K, nd, rows, N)).reshape(-1, rows, N)
         if norm == "l2":
             x, status = nnls(sg(Gb), sg(tb))
             d = relative_residual(Gb, tb, sg(x))
@@ -156,15 +167,7 @@ def distance(
             eye = jnp.broadcast_to(jnp.eye(rows, dtype=G.dtype), (P, rows, rows))
             cost = jnp.concatenate([jnp.zeros((P, N), G.dtype), jnp.ones((P, 2 * rows), G.dtype)], axis=1)
             Ga = jnp.concatenate([Gb, eye, -eye], axis=2)
-            if differentiable:
-                z, ok = lp_values(Ga, tb, cost)
-            else:  # the 2q right-hand sides of one matrix in one tableau (dual simplex, costs >= 0)
-                Gk_a = Ga.reshape(B * K, nd, rows, -1)[:, 0]
-                st, z, _ = simplex_directions(
-                    Gk_a, tb.reshape(B * K, nd, rows), cost=cost.reshape(B * K, nd, -1)[:, 0], careful=careful
-                )
-                st, z = st.reshape(-1), z.reshape(-1)
-                ok = st == OPTIMAL
+            z, ok = lp_values(Ga, tb, cost)
             t1 = jnp.sum(jnp.abs(tb), axis=1)
             d = jnp.where(t1 > 0, z / jnp.where(t1 > 0, t1, 1.0), 0.0)
             status = jnp.where(ok | (t1 == 0), CONVERGED, NOT_CONVERGED)
@@ -207,6 +210,4 @@ def signed_margin(batch: SceneBatch) -> Margin:
     unit, _ = jax.vmap(lambda s: normalise(s, pow2=False))(batch)
     Q = quality(unit)
     D = distance(batch)
-    return Margin(
-        margin(Q.first > 0, Q.first, D.first), margin(Q.second > 0, Q.second, D.second), D.first, D.second
-    )
+    return Margin(margin(Q.first > 0, Q.first, D.first), margin(Q.second > 0, Q.second, D.second), D.first, D.second)
