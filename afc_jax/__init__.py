@@ -29,6 +29,7 @@ from ._lp import INFEASIBLE, MAX_ITER, NUMERICAL, OPTIMAL, LPResult, Status, sol
 from ._quality import Quality, lp_values, quality, quality_and_grad
 from ._scene import Scene, SceneBatch, SceneError, bucket_size, group, pack, parse_scene, unpack
 from ._shapes import Shape
+from ._config import enable_compilation_cache as enable_caches
 from .analysis import analyse, check, necessary_conditions
 from .io import load_scenes, read_records
 
@@ -37,6 +38,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AFCResult",
     "analyse_batch",
+    "enable_caches",
     "directions",
     "lp_programs",
     "cone_edges",

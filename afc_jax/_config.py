@@ -27,23 +27,30 @@ def float64(fn):
     return wrapper
 
 
-def enable_compilation_cache() -> None:
-    """Persistent XLA cache (``$AFC_JAX_CACHE_DIR``, default ``~/.cache/afc-jax``; empty disables), for
-    processes that afc-jax owns (the CLI, sweep chunk tasks on Dask workers), and the store of traced
-    programs in its ``programs/`` folder. It is left alone where the process has configured a cache of its
-    own."""
-    path = os.environ.get("AFC_JAX_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "afc-jax"))
-    if not path or jax.config.jax_compilation_cache_dir:
-        return
+def enable_compilation_cache(path: str | os.PathLike | None = None) -> str | None:
+    """Turn on afc-jax's caches for this process (public as ``afc_jax.enable_caches``): JAX's persistent
+    compilation cache and the store of traced programs (``afc_jax._compiled``) in ``path`` (default
+    ``$AFC_JAX_CACHE_DIR``, else ``~/.cache/afc-jax``; an empty ``$AFC_JAX_CACHE_DIR`` disables them). A
+    warm process then starts a known shape in a fraction of a second instead of 2-10 s. This changes a
+    process-wide JAX setting, so the library never calls it on its own; the CLI and the sweep tasks on Dask
+    workers do, for the processes they own. A compilation cache the process configured itself is kept (and
+    only the program store is added). Returns the folder, or None when nothing was turned on."""
+    if path is None:
+        path = os.environ.get("AFC_JAX_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "afc-jax"))
+    path = os.fspath(path)
+    if not path:
+        return None
     try:
         os.makedirs(path, exist_ok=True)
-        jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+        if not jax.config.jax_compilation_cache_dir:
+            jax.config.update("jax_compilation_cache_dir", path)
+            jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
     except Exception:  # a cache is an optimisation only
-        return
+        return None
     from ._compiled import enable_program_store
 
-    enable_program_store(os.path.join(path, "programs"))  # traced programs too (afc_jax._compiled)
+    enable_program_store(os.path.join(path, "programs"))
+    return path
 
 
 def host_threads() -> int:

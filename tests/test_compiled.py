@@ -41,8 +41,8 @@ def test_compiled_programs_of_evicted_shapes_release_their_memory():
 STORE_SCRIPT = """
 import json, sys, jax, afc_jax, afc_jax._compiled as c, afc_jax.analysis as an
 from afc_jax import io
-jax.config.update("jax_compilation_cache_dir", sys.argv[1] + "/xla")
-assert c.enable_program_store(sys.argv[1])
+assert afc_jax.enable_caches(sys.argv[1]) == sys.argv[1]  # JAX's compilation cache and the program store
+assert jax.config.jax_compilation_cache_dir == sys.argv[1] and c._store is not None
 if sys.argv[2] == "no-tracing":
     def boom(*a, **k):
         raise AssertionError("traced although the program was stored")
@@ -60,15 +60,15 @@ def _run_store(store, mode, files):
 
 
 def test_stored_programs_are_loaded_instead_of_traced_and_give_the_same_answers(tmp_path):
-    """A second process loads the analysis and distance programs the first one stored (it cannot trace:
-    the jobs' functions raise), and its rows equal the first process's; damaged files are ignored and
-    written again."""
+    """``afc_jax.enable_caches``: a second process loads the analysis and distance programs the first one
+    stored (it cannot trace: the jobs' functions raise), and its rows equal the first process's; damaged
+    files are ignored and written again."""
     files = [str(ROOT / "examples" / f"{f}.json") for f in ("paper_case1", "paper_case3", "cylinder_on_box")]
     first = _run_store(tmp_path, "trace", files)
-    stored = sorted(p.name.split("-")[0] for p in tmp_path.glob("*.jaxexp"))
+    stored = sorted(p.name.split("-")[0] for p in (tmp_path / "programs").glob("*.jaxexp"))
     assert "analyse" in stored and "distance" in stored, stored  # paper case 1 fails: it has distances
     assert _run_store(tmp_path, "no-tracing", files) == first
-    for p in tmp_path.glob("*.jaxexp"):
+    for p in (tmp_path / "programs").glob("*.jaxexp"):
         p.write_bytes(p.read_bytes()[:100])  # damaged
     assert _run_store(tmp_path, "trace", files) == first
     assert _run_store(tmp_path, "no-tracing", files) == first  # written anew
