@@ -98,29 +98,36 @@ def _rebuild(recipe: dict, values) -> object:
     return getattr(importlib.import_module(module), name)(**kw)
 
 
-def _exported_entry(blob: bytes, recipe: dict) -> Callable:
-    from jax import export
+def _write(path: Path, header: dict, blob: bytes) -> None:
+    """``path`` (atomic): the magic line, a JSON header (with the payload's sha256) and the payload; nothing
+    if it cannot be written (a read-only cache: the program is used, not kept)."""
+    head = json.dumps({**header, "sha256": hashlib.sha256(blob).hexdigest()}).encode()
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        tmp.write_bytes(_MAGIC + len(head).to_bytes(8, "little") + head + blob)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
 
-    call = jax.jit(export.deserialize(bytearray(blob)).call)
-    return lambda leaves: _rebuild(recipe, call(*leaves))
 
-
-def _load(path: Path) -> Callable | None:
+def _read(path: Path) -> tuple[dict, bytes] | None:
     try:
         data = path.read_bytes()
         if not data.startswith(_MAGIC):
             return None
         data = data[len(_MAGIC) :]
         n = int.from_bytes(data[:8], "little")
-        recipe = json.loads(data[8 : 8 + n])
-        return _exported_entry(data[8 + n :], recipe)
-    except Exception:  # a damaged or foreign file: trace again and write it anew
+        header, blob = json.loads(data[8 : 8 + n]), data[8 + n :]
+        if header.pop("sha256", None) != hashlib.sha256(blob).hexdigest():
+            return None
+        return header, blob
+    except (OSError, ValueError):  # absent, damaged or foreign: made again
         return None
 
 
-def _export(fn, static: dict, tree, leaves, path: Path) -> Callable | None:
-    """Trace ``fn`` for these argument shapes, write it to ``path`` and return its entry (None: not
-    exportable here; the caller then jits ``fn`` as usual)."""
+def _export(fn, static: dict, tree, leaves) -> tuple[dict, bytes] | None:
+    """Trace ``fn`` for these argument shapes with ``jax.export``: (output recipe, serialised StableHLO),
+    or None where it cannot be exported (the caller then jits ``fn`` as usual)."""
     from jax import export
 
     recipe: dict = {}
@@ -131,17 +138,32 @@ def _export(fn, static: dict, tree, leaves, path: Path) -> Callable | None:
         return tuple(vals)
 
     try:
-        blob = bytes(export.export(jax.jit(flat))(*leaves).serialize())
+        return recipe, bytes(export.export(jax.jit(flat))(*leaves).serialize())
     except Exception:
         return None
-    header = json.dumps(recipe).encode()
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        tmp.write_bytes(_MAGIC + len(header).to_bytes(8, "little") + header + blob)
-        os.replace(tmp, path)
-    except OSError:  # a read-only cache: use the program, do not keep it
-        tmp.unlink(missing_ok=True)
-    return _exported_entry(blob, recipe)
+
+
+def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None:
+    """The entry of one shape from the store: its traced program (``path``), else traced now and written;
+    None where it cannot be exported. (Compiled executables are not stored: with jax 0.10, one serialised
+    after the persistent cache served it lacked kernels when loaded again, "Function ... not found".)"""
+    from jax import export
+
+    got = _read(path)
+    if got is not None:
+        recipe, blob = got
+        try:
+            call = jax.jit(export.deserialize(bytearray(blob)).call)
+            return lambda xs: _rebuild(recipe, call(*xs))
+        except Exception:  # a stored program that no longer loads: traced again
+            pass
+    got = _export(fn, static, tree, leaves)
+    if got is None:
+        return None
+    _write(path, *got)
+    recipe, blob = got
+    call = jax.jit(export.deserialize(bytearray(blob)).call)
+    return lambda xs: _rebuild(recipe, call(*xs))
 
 
 def _leaf_key(x):
@@ -186,10 +208,8 @@ class ShapeCache:
         if self.exportable and store is not None:
             text = repr((key, jax.__version__, jax.lib.__version__, jax.default_backend(), _source_digest()))
             if " at 0x" not in text:  # every part of the name is stable across processes
-                path = store / f"{self.name.replace(' ', '_')}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
-                entry = _load(path) if path.exists() else None
-                if entry is None:
-                    entry = _export(self.fn, static, tree, leaves, path)
+                name = f"{self.name.replace(' ', '_')}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
+                entry = _stored_entry(self.fn, static, tree, leaves, store / name)
                 if entry is not None:
                     return entry
         jitted = jax.jit(functools.partial(self.fn, **static))

@@ -60,15 +60,17 @@ def _run_store(store, mode, files):
 
 
 def test_stored_programs_are_loaded_instead_of_traced_and_give_the_same_answers(tmp_path):
-    """``afc_jax.enable_caches``: a second process loads the analysis and distance programs the first one
+    """``afc_jax.enable_caches``: a later process loads the analysis and distance programs an earlier one
     stored (it cannot trace: the jobs' functions raise), and its rows equal the first process's; damaged
     files are ignored and written again."""
     files = [str(ROOT / "examples" / f"{f}.json") for f in ("paper_case1", "paper_case3", "cylinder_on_box")]
+    store = tmp_path / "programs"
     first = _run_store(tmp_path, "trace", files)
-    stored = sorted(p.name.split("-")[0] for p in (tmp_path / "programs").glob("*.jaxexp"))
-    assert "analyse" in stored and "distance" in stored, stored  # paper case 1 fails: it has distances
+    programs = sorted(p.name.split("-")[0] for p in store.glob("*.jaxexp"))
+    assert "analyse" in programs and "distance" in programs, programs  # paper case 1 fails: distances
     assert _run_store(tmp_path, "no-tracing", files) == first
-    for p in (tmp_path / "programs").glob("*.jaxexp"):
-        p.write_bytes(p.read_bytes()[:100])  # damaged
+    for k, p in enumerate(sorted(store.iterdir())):
+        data = p.read_bytes()
+        p.write_bytes(data[:100] if k % 2 else data[:-10] + b"0123456789")  # damaged: cut, or its end changed
     assert _run_store(tmp_path, "trace", files) == first
     assert _run_store(tmp_path, "no-tracing", files) == first  # written anew
