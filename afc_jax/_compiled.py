@@ -31,6 +31,7 @@ import importlib
 import json
 import os
 import threading
+import time
 import uuid
 from collections import OrderedDict
 from collections.abc import Callable
@@ -63,7 +64,20 @@ def enable_program_store(path: str | os.PathLike | None) -> bool:
         _store = None
         return False
     _store = Path(path)
+    _prune(_store)
     return True
+
+
+def _prune(store: Path, days: float = 30.0) -> None:
+    """Remove stored programs not used for ``days`` (those of earlier afc-jax versions, shapes no longer
+    analysed); each load marks its file as used."""
+    limit = time.time() - days * 86400
+    for p in store.glob("*.jaxexp"):
+        try:
+            if p.stat().st_mtime < limit:
+                p.unlink()
+        except OSError:
+            pass
 
 
 @functools.cache
@@ -154,6 +168,10 @@ def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None
         recipe, blob = got
         try:
             call = jax.jit(export.deserialize(bytearray(blob)).call)
+            try:
+                os.utime(path)  # used: kept by _prune
+            except OSError:
+                pass
             return lambda xs: _rebuild(recipe, call(*xs))
         except Exception:  # a stored program that no longer loads: traced again
             pass

@@ -74,3 +74,21 @@ def test_stored_programs_are_loaded_instead_of_traced_and_give_the_same_answers(
         p.write_bytes(data[:100] if k % 2 else data[:-10] + b"0123456789")  # damaged: cut, or its end changed
     assert _run_store(tmp_path, "trace", files) == first
     assert _run_store(tmp_path, "no-tracing", files) == first  # written anew
+
+
+def test_programs_unused_for_a_month_are_removed(tmp_path):
+    import os
+    import time
+
+    from afc_jax import _compiled
+
+    old, recent = tmp_path / "analyse-old.jaxexp", tmp_path / "analyse-recent.jaxexp"
+    old.write_bytes(b"x")
+    recent.write_bytes(b"x")
+    os.utime(old, (time.time() - 31 * 86400,) * 2)
+    saved = _compiled._store
+    try:
+        assert _compiled.enable_program_store(tmp_path)
+        assert not old.exists() and recent.exists()
+    finally:
+        _compiled._store = saved
