@@ -74,7 +74,8 @@ def test_no_import_cycle():
 
 IMPORT_NAME = {"jax": "jax", "numpy": "numpy", "matplotlib": "matplotlib", "equinox": "equinox",
                "jaxtyping": "jaxtyping", "tqdm": "tqdm", "orjson": "orjson", "optax": "optax", "mujoco": "mujoco",
-               "dask": "distributed", "shapely": "shapely", "trimesh": "trimesh", "scipy": "scipy"}
+               "dask": "distributed", "shapely": "shapely", "trimesh": "trimesh", "scipy": "scipy",
+               "flatbuffers": "flatbuffers"}
 
 
 def test_every_dependency_is_imported():
