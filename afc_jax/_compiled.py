@@ -63,8 +63,9 @@ def enable_program_store(path: str | os.PathLike | None) -> bool:
     except (ImportError, OSError):
         _store = None
         return False
+    if _store != Path(path):  # pruned once per folder and process (Dask tasks turn the store on per chunk)
+        _prune(Path(path))
     _store = Path(path)
-    _prune(_store)
     return True
 
 
@@ -139,9 +140,9 @@ def _read(path: Path) -> tuple[dict, bytes] | None:
         return None
 
 
-def _export(fn, static: dict, tree, leaves) -> tuple[dict, bytes] | None:
-    """Trace ``fn`` for these argument shapes with ``jax.export``: (output recipe, serialised StableHLO),
-    or None where it cannot be exported (the caller then jits ``fn`` as usual)."""
+def _export(fn, static: dict, tree, leaves):
+    """Trace ``fn`` for these argument shapes with ``jax.export``: (output recipe, ``Exported``), or None
+    where it cannot be exported (the caller then jits ``fn`` as usual)."""
     from jax import export
 
     recipe: dict = {}
@@ -152,9 +153,14 @@ def _export(fn, static: dict, tree, leaves) -> tuple[dict, bytes] | None:
         return tuple(vals)
 
     try:
-        return recipe, bytes(export.export(jax.jit(flat))(*leaves).serialize())
+        return recipe, export.export(jax.jit(flat))(*leaves)
     except Exception:
         return None
+
+
+def _entry_of(recipe: dict, exported) -> Callable:
+    call = jax.jit(exported.call)
+    return lambda xs: _rebuild(recipe, call(*xs))
 
 
 def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None:
@@ -167,21 +173,24 @@ def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None
     if got is not None:
         recipe, blob = got
         try:
-            call = jax.jit(export.deserialize(bytearray(blob)).call)
+            entry = _entry_of(recipe, export.deserialize(bytearray(blob)))
+        except Exception:  # a stored program that no longer loads: traced again
+            pass
+        else:
             try:
                 os.utime(path)  # used: kept by _prune
             except OSError:
                 pass
-            return lambda xs: _rebuild(recipe, call(*xs))
-        except Exception:  # a stored program that no longer loads: traced again
-            pass
+            return entry
     got = _export(fn, static, tree, leaves)
     if got is None:
         return None
-    _write(path, *got)
-    recipe, blob = got
-    call = jax.jit(export.deserialize(bytearray(blob)).call)
-    return lambda xs: _rebuild(recipe, call(*xs))
+    recipe, exported = got
+    try:
+        _write(path, recipe, bytes(exported.serialize()))
+    except Exception:  # not serialisable here: used, not kept
+        pass
+    return _entry_of(recipe, exported)
 
 
 def _leaf_key(x):

@@ -144,33 +144,32 @@ def distance(
     M = M1 - 1
     R1, R2 = kind_rows(unit)
 
+    def l1_program(Gm, rows):
+        """``G lam + s+ - s- = t``, cost on the slacks: (P, rows, N + 2 rows) and its (P, N + 2 rows) cost."""
+        P = Gm.shape[0]
+        eye = jnp.broadcast_to(jnp.eye(rows, dtype=G.dtype), (P, rows, rows))
+        cost = jnp.concatenate([jnp.zeros((P, N), G.dtype), jnp.ones((P, 2 * rows), G.dtype)], axis=1)
+        return jnp.concatenate([Gm, eye, -eye], axis=2), cost
+
     def solve_kind(Gk, tk, rows):  # Gk (B, K, R, N), tk (B, K, 2q, R)
         K = Gk.shape[1]
         tb = tk[..., :rows].reshape(-1, rows)
-        if norm == "l1" and not differentiable:  # the 2q right-hand sides of one matrix in one tableau
-            Gm = Gk[:, :, :rows].reshape(B * K, rows, N)  # (dual simplex, costs >= 0)
-            eye = jnp.broadcast_to(jnp.eye(rows, dtype=G.dtype), (B * K, rows, rows))
-            cost = jnp.concatenate([jnp.zeros((B * K, N), G.dtype), jnp.ones((B * K, 2 * rows), G.dtype)], axis=1)
-            st, z, _ = simplex_directions(
-                jnp.concatenate([Gm, eye, -eye], axis=2), tb.reshape(B * K, nd, rows), cost=cost, careful=careful
-            )
-            t1 = jnp.sum(jnp.abs(tb), axis=1)
-            d = jnp.where(t1 > 0, z.reshape(-1) / jnp.where(t1 > 0, t1, 1.0), 0.0)
-            status = jnp.where((st.reshape(-1) == OPTIMAL) | (t1 == 0), CONVERGED, NOT_CONVERGED)
-            return d.reshape(B, K, nd), status.reshape(B, K, nd)
-        Gb = jnp.broadcast_to(Gk[:, :, None, :rows], (B, K, nd, rows, N)).reshape(-1, rows, N)
         if norm == "l2":
+            Gb = jnp.broadcast_to(Gk[:, :, None, :rows], (B, K, nd, rows, N)).reshape(-1, rows, N)
             x, status = nnls(sg(Gb), sg(tb))
             d = relative_residual(Gb, tb, sg(x))
-        else:
-            P = Gb.shape[0]
-            eye = jnp.broadcast_to(jnp.eye(rows, dtype=G.dtype), (P, rows, rows))
-            cost = jnp.concatenate([jnp.zeros((P, N), G.dtype), jnp.ones((P, 2 * rows), G.dtype)], axis=1)
-            Ga = jnp.concatenate([Gb, eye, -eye], axis=2)
+            return d.reshape(B, K, nd), status.reshape(B, K, nd)
+        if differentiable:
+            Gb = jnp.broadcast_to(Gk[:, :, None, :rows], (B, K, nd, rows, N)).reshape(-1, rows, N)
+            Ga, cost = l1_program(Gb, rows)
             z, ok = lp_values(Ga, tb, cost)
-            t1 = jnp.sum(jnp.abs(tb), axis=1)
-            d = jnp.where(t1 > 0, z / jnp.where(t1 > 0, t1, 1.0), 0.0)
-            status = jnp.where(ok | (t1 == 0), CONVERGED, NOT_CONVERGED)
+        else:  # the 2q right-hand sides of one matrix in one tableau (dual simplex, costs >= 0)
+            Ga, cost = l1_program(Gk[:, :, :rows].reshape(B * K, rows, N), rows)
+            st, z, _ = simplex_directions(Ga, tb.reshape(B * K, nd, rows), cost=cost, careful=careful)
+            z, ok = z.reshape(-1), st.reshape(-1) == OPTIMAL
+        t1 = jnp.sum(jnp.abs(tb), axis=1)
+        d = jnp.where(t1 > 0, z / jnp.where(t1 > 0, t1, 1.0), 0.0)
+        status = jnp.where(ok | (t1 == 0), CONVERGED, NOT_CONVERGED)
         return d.reshape(B, K, nd), status.reshape(B, K, nd)
 
     if need is not None:  # a zero right-hand side: D_k = 0, solved at once
