@@ -221,52 +221,102 @@ class DirectionsResult(NamedTuple):
     iterations: Int[Array, "P K"]
 
 
-def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost):
-    """Dual simplex for a chunk, all K right-hand sides of a program in one tableau. G: (B, R, N), t: (B, K, R).
-
-    The objective ``c^T lam`` (``cost`` (B, N) >= 0, default all ones) is the same for every right-hand
-    side, so a basis that is dual feasible (reduced costs >= 0) for one is dual feasible for all. The start
-    is the all-artificial basis with the artificials bounded to [0, 0]: its reduced costs are the costs
-    (>= 0), so no phase I is needed. Then,
-    right-hand side after right-hand side, the dual simplex method drives out every basic variable that
-    violates its bounds (a structural below 0, an artificial not at 0), each right-hand side starting from
-    the basis the previous one ended with. A right-hand side is optimal when no basic variable violates its
-    bounds, and infeasible when a violating row has no admissible entering column (that row of B^-1 is a
-    Farkas certificate, checked afterwards against the original data). An artificial that leaves is never
-    needed again (it is fixed at 0), so the artificial columns are not kept.
-    """
-    B, R, N = G.shape
+def _dual_order(t):
+    """Per program, the right-hand sides reordered so that the zero ones (a padded object, a direction the
+    caller does not need: optimal at 0 with no pivot) come first: (perm (P, K), t reordered, k0 (P,): the
+    first non-zero one)."""
     K = t.shape[1]
-    dtype = G.dtype
-    # A zero right-hand side (a padded object, a direction the caller does not need) is optimal at 0 with
-    # no pivot: those go first (the others keep their order) and a lane starts after them.
-    nonzero = jnp.any(t != 0, axis=2)  # (B, K)
+    nonzero = jnp.any(t != 0, axis=2)  # (P, K)
     perm = jnp.argsort(nonzero.astype(jnp.int32), axis=1, stable=True)
     t = jnp.take_along_axis(t, perm[:, :, None], axis=1)
-    k0 = K - jnp.sum(nonzero, axis=1).astype(jnp.int32)  # (B,): the first non-zero one
-    scale = jnp.maximum(jnp.max(jnp.abs(G), axis=2), jnp.max(jnp.abs(t), axis=1))  # (B, R)
-    scale = jnp.where(scale > 0, scale, 1.0)
-    Gs = G / scale[:, :, None]
-    ts = t / scale[:, None, :]
-    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, B))
-    body = jnp.concatenate([jnp.transpose(Gs, (1, 2, 0)), jnp.transpose(ts, (2, 1, 0)), eye], axis=1)
-    c = jnp.ones((1, N, B), dtype) if cost is None else jnp.asarray(cost, dtype).T[None]
-    costs = jnp.concatenate([c, jnp.zeros((1, K + R, B), dtype)], axis=1)
-    # (R+1, N+K+R, B): columns are the structurals, the K right-hand sides and B^-1 (for certificates);
-    # row R holds the reduced costs and minus the values
-    T0 = jnp.concatenate([body, costs], axis=0)
+    k0 = K - jnp.sum(nonzero, axis=1).astype(jnp.int32)
+    return perm, t, k0
+
+
+def _row_scale(G, t):
+    """Equilibration of each row of [G | t_1 .. t_K] to max-abs 1: (P, R)."""
+    scale = jnp.maximum(jnp.max(jnp.abs(G), axis=2), jnp.max(jnp.abs(t), axis=1))
+    return jnp.where(scale > 0, scale, 1.0)
+
+
+def _dual_lanes(G, t, cost, k0, lanes, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost):
+    """The dual simplex loop over all P programs of a call, ``lanes`` tableaux at a time. G: (P, R, N),
+    t: (P, K, R) (zero right-hand sides first, ``k0`` (P,) the first non-zero one), cost (P, N) >= 0.
+
+    Each lane holds one program's tableau ``[G | t_1 .. t_K | B^-1]`` (equilibrated rows, the reduced costs
+    below) and drives its K right-hand sides to optimality or infeasibility one after another, each from
+    the basis the previous one ended with. The start is the all-artificial basis with the artificials
+    bounded to [0, 0]: its reduced costs are the costs (>= 0), so it is dual feasible for every right-hand
+    side and no phase I is needed. A right-hand side is optimal when no basic variable violates its bounds
+    (a structural below 0, an artificial not at 0), infeasible when a violating row has no admissible
+    entering column (that row of B^-1 is a Farkas certificate). An artificial that leaves is never needed
+    again (it is fixed at 0), so the artificial columns are not kept.
+
+    A lane whose program is done takes the next program of the queue in the same loop, so no lane waits
+    for the slowest program of a fixed chunk (measured: with chunks of 16, 2.4x more lane-steps than
+    pivots on the 3D mixed file). Returns, per program and right-hand side (P, K): status, value, pivots,
+    and the snapshot the checks need (basic values, or the certificate u, and the basis: (P, K, R)).
+    """
+    G, t, cost = jnp.asarray(G), jnp.asarray(t), jnp.asarray(cost)
+    P, R, N = G.shape
+    K = t.shape[1]
+    L = lanes
+    W = N + K + R
+    dtype = G.dtype
+    scale = _row_scale(G, t)
+    work = k0 < K
+    order = jnp.argsort(~work, stable=True).astype(jnp.int32)  # programs with work first, in order
+    nwork = jnp.sum(work).astype(jnp.int32)
     iota_r = jnp.arange(R, dtype=jnp.int32)[:, None]
-    iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
-    lanes = jnp.arange(B)
+    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, L))
+    lane = jnp.arange(L)
+
+    iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
+
+    def refill(s):
+        """Lanes whose program is done (k = K) hand its answers to the outputs and take the next program
+        of the queue (none left: idle, prog = P)."""
+        T, basis, k, prog, nxt, itk, lane_out, out = s
+        empty = k >= K
+        # the done lanes' answers, (K, L) and (K, L, R), into the outputs (P, K) and (P, K, R)
+        pp = jnp.where(empty, prog, P)  # idle lanes: out of range, dropped
+        out = tuple(o.at[pp].set(jnp.swapaxes(x, 0, 1), mode="drop") for o, x in zip(out, lane_out))
+        qpos = nxt + jnp.cumsum(empty.astype(jnp.int32)) - 1
+        valid = empty & (qpos < nwork)
+        new = jnp.where(valid, order[jnp.clip(qpos, 0, P - 1)], P)
+        take = jnp.minimum(new, P - 1)
+        sc = scale[take]  # (L, R)
+        Gn = jnp.transpose(G[take] / sc[:, :, None], (1, 2, 0))  # (R, N, L)
+        tn = jnp.transpose(t[take] / sc[:, None, :], (2, 1, 0))  # (R, K, L)
+        costs = jnp.concatenate([cost[take].T[None], jnp.zeros((1, K + R, L), dtype)], axis=1)
+        Tn = jnp.concatenate([jnp.concatenate([Gn, tn, eye], axis=1), costs], axis=0)  # (R + 1, W, L)
+        T = jnp.where(valid[None, None, :], Tn, T)
+        basis = jnp.where(valid[None, :], -1, basis)
+        kn = k0[take]
+        k = jnp.where(valid, kn, k)
+        prog = jnp.where(empty, new, prog)
+        itk = jnp.where(empty, 0, itk)
+        nxt = nxt + jnp.sum(empty).astype(jnp.int32)
+        # a new program's zero right-hand sides (before k0) are optimal at 0 with no pivot
+        st0 = jnp.where(iota_k < kn[None, :], OPTIMAL, MAX_ITER).astype(jnp.int32)
+        status, value, its, xs, bs = lane_out
+        lane_out = (
+            jnp.where(valid[None, :], st0, status),
+            jnp.where(valid[None, :], 0.0, value),
+            jnp.where(valid[None, :], 0, its),
+            xs,
+            jnp.where(valid[None, :, None], -1, bs),
+        )
+        return T, basis, k, prog, nxt, itk, lane_out, out
 
     def cond(s):
-        return (s[0] < K * (max_iter + 1)) & jnp.any(s[3] < K)
+        return (s[0] < cap) & jnp.any(s[3] < K)
 
     def step(s):
-        n, T, basis, k, status, value, its, xs, bs, itk = s
+        n, T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out = s
         kc = jnp.minimum(k, K - 1)
-        xk = jnp.take_along_axis(T[:R, N : N + K, :], kc[None, None, :], axis=1)[:, 0, :]  # (R, B): basic values
+        xk = jnp.take_along_axis(T[:R, N : N + K, :], kc[None, None, :], axis=1)[:, 0, :]  # (R, L): basic values
         is_art = basis < 0
         viol = jnp.where(is_art, jnp.abs(xk), -xk)
         infeas = viol > tol_feas
@@ -278,7 +328,7 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
         r_dantzig = _argmax0(jnp.where(infeas, viol, -1.0))
         r_bland = _argmin0(jnp.where(infeas, var, N + R + 1))
         r = jnp.where(bland, r_bland, r_dantzig).astype(jnp.int32)
-        prow = jnp.take_along_axis(T, r[None, None, :], axis=0)[0]  # (N+K+R, B)
+        prow = jnp.take_along_axis(T, r[None, None, :], axis=0)[0]  # (W, L)
         a = prow[:N]
         b = jnp.take_along_axis(xk, r[None, :], axis=0)[0]
         sg = jnp.where(b > 0, 1.0, -1.0).astype(dtype)  # > 0 only for an artificial above 0
@@ -298,66 +348,89 @@ def _solve_chunk_dual(G, t, cost=None, *, max_iter, bland_after, tol_piv, tol_fe
         finish_cap = active & any_inf & ~no_col & (itk >= max_iter)
         pivoting = active & any_inf & ~no_col & (itk < max_iter)
 
-        colv = jnp.take_along_axis(T, j[None, None, :], axis=1)[:, 0, :]  # (R+1, B)
+        colv = jnp.take_along_axis(T, j[None, None, :], axis=1)[:, 0, :]  # (R+1, L)
         piv = jnp.where(pivoting, jnp.take_along_axis(a, j[None, :], axis=0)[0], 1.0)
         f = jnp.where(pivoting[None, :], colv - (row_idx1 == r[None, :]).astype(dtype), 0.0)
         T = T - f[:, None, :] * (prow / piv[None, :])[None, :, :]
         basis = jnp.where(pivoting[None, :] & (iota_r == r[None, :]), j[None, :], basis)
 
+        # the finishing lanes record their right-hand side's answer; optimal: the basic values,
+        # infeasible: the certificate u = sign * (row r of B^-1) (scattered: only the finishing lanes
+        # write; a select over all K would cost as much as a pivot)
         fin = finish_opt | finish_inf | finish_cap
-        here = (iota_k == kc[None, :]) & fin[None, :]  # (K, B)
+        here = (iota_k == kc[None, :]) & fin[None, :]  # (K, L)
         code = jnp.where(finish_opt, OPTIMAL, jnp.where(finish_inf, INFEASIBLE, MAX_ITER))
         status = jnp.where(here, code[None, :], status)
-        value = jnp.where(here, -T[R, N + kc, lanes][None, :], value)
+        value = jnp.where(here, -T[R, N + kc, lane][None, :], value)
         its = jnp.where(here, itk[None, :], its)
-        # optimal: the basic values; infeasible: the certificate u = sign * (row r of B^-1)
-        # (scattered: only the finishing lanes write; a select over all K would cost as much as a pivot)
         kk = jnp.where(fin, kc, K)  # out of range: dropped
-        snap = jnp.where(finish_inf[None, :], sg[None, :] * prow[N + K :], xk)  # (R, B)
-        xs = xs.at[kk, lanes].set(snap.T, mode="drop")
-        bs = bs.at[kk, lanes].set(basis.T, mode="drop")
+        snap = jnp.where(finish_inf[None, :], sg[None, :] * prow[N + K :], xk)  # (R, L)
+        xs = xs.at[kk, lane].set(snap.T, mode="drop")
+        bs = bs.at[kk, lane].set(basis.T, mode="drop")
         itk = jnp.where(fin, 0, itk + pivoting.astype(jnp.int32))
-        return n + 1, T, basis, k + fin.astype(jnp.int32), status, value, its, xs, bs, itk
+        k = k + fin.astype(jnp.int32)
+        s = (T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out)
+        # refilled when a quarter of the lanes are done (a refill costs a few pivots: measured 1.2-1.4x
+        # faster than refilling each lane at once), or any once the queue is empty
+        done = jnp.sum((k >= K) & (prog < P))
+        go = (done >= max(1, L // 4)) | ((done > 0) & (nxt >= nwork))
+        return (n + 1,) + jax.lax.cond(go, refill, lambda s: s, s)
 
-    s0 = (
-        jnp.int32(0),
-        T0,
-        jnp.full((R, B), -1, jnp.int32),
-        k0,
-        jnp.where(iota_k < k0[None, :], OPTIMAL, MAX_ITER).astype(jnp.int32),
-        jnp.zeros((K, B), dtype),
-        jnp.zeros((K, B), jnp.int32),
-        jnp.zeros((K, B, R), dtype),
-        jnp.full((K, B, R), -1, jnp.int32),
-        jnp.zeros((B,), jnp.int32),
+    # every right-hand side ends within max_iter + 1 steps of its lane; the cap is only a backstop
+    cap = int(min(2**31 - 1, P * K * (max_iter + 1) + L))
+    out0 = (
+        jnp.where(iota_k.T < k0[:, None], OPTIMAL, MAX_ITER).astype(jnp.int32),
+        jnp.zeros((P, K), dtype),
+        jnp.zeros((P, K), jnp.int32),
+        jnp.zeros((P, K, R), dtype),
+        jnp.full((P, K, R), -1, jnp.int32),
     )
-    _, _, _, _, status, value, its, xs, bs, _ = jax.lax.while_loop(cond, step, s0)
-    xs, bs = jnp.swapaxes(xs, 1, 2), jnp.swapaxes(bs, 1, 2)  # (K, R, B)
+    lane0 = (
+        jnp.full((K, L), MAX_ITER, jnp.int32),
+        jnp.zeros((K, L), dtype),
+        jnp.zeros((K, L), jnp.int32),
+        jnp.zeros((K, L, R), dtype),
+        jnp.full((K, L, R), -1, jnp.int32),
+    )
+    s0 = (
+        jnp.zeros((R + 1, W, L), dtype),
+        jnp.full((R, L), -1, jnp.int32),
+        jnp.full((L,), K, jnp.int32),
+        jnp.full((L,), P, jnp.int32),
+        jnp.int32(0),
+        jnp.zeros((L,), jnp.int32),
+        lane0,
+        out0,
+    )
+    return jax.lax.while_loop(cond, step, (jnp.int32(0),) + refill(s0))[-1]
 
-    # The basis matrix of each right-hand side's final basis: column i is the basic column of row i
-    # (Gs's column, or e_i for an artificial).
-    Gt = Gs.transpose(1, 2, 0)  # (R, N, B)
-    structural = bs >= 0  # (K, R, B)
-    Bm = jnp.where(
-        structural[:, None],
-        jnp.take_along_axis(jnp.broadcast_to(Gt[None], (K, R, N, B)), jnp.clip(bs, 0, N - 1)[:, None], axis=2),
-        jnp.eye(R, dtype=dtype)[None, :, :, None],
-    )  # (K, R, R, B)
-    # Optimal: the vertex (the basic structurals' values) must solve the original, equilibrated equations.
-    x = jnp.where(structural, jnp.maximum(xs, 0.0), 0.0)  # (K, R, B)
-    res = jnp.max(jnp.abs(jnp.sum(Bm * x[:, None], axis=2) - ts.transpose(1, 2, 0)), axis=1)  # (K, B)
+
+def _dual_check(G, t, status, value, xs, bs, *, tol_res, tol_feas, **_):
+    """The checks of the dual simplex answers of a chunk, on the original equilibrated data. G: (c, R, N),
+    t: (c, K, R); status, value: (c, K); xs, bs: (c, K, R). An optimal vertex (the basic structurals'
+    values) must solve the equations; an infeasible verdict must come with its Farkas certificate
+    (u^T G <= 0 < u^T t). A failed check is NUMERICAL."""
+    R = G.shape[1]
+    N = G.shape[2]
+    scale = _row_scale(G, t)
+    Gs = G / scale[:, :, None]  # (c, R, N)
+    ts = t / scale[:, None, :]  # (c, K, R)
+    structural = bs >= 0  # (c, K, R): row i's basic variable is a structural
+    cols = jnp.take_along_axis(
+        jnp.broadcast_to(Gs[:, None], (Gs.shape[0], t.shape[1], R, N)), jnp.clip(bs, 0, N - 1)[:, :, None, :], axis=3
+    )  # (c, K, R, R): column i is the basic column of row i
+    Bm = jnp.where(structural[:, :, None, :], cols, jnp.eye(R, dtype=G.dtype))
+    x = jnp.where(structural, jnp.maximum(xs, 0.0), 0.0)  # (c, K, R)
+    res = jnp.max(jnp.abs(jnp.sum(Bm * x[:, :, None, :], axis=3) - ts), axis=2)  # (c, K)
     bad_opt = (status == OPTIMAL) & ~(res <= tol_res)
-    # Infeasible: u = sign * (row r of B^-1) must satisfy u^T G <= 0 < u^T t on the original data.
     u = xs
-    uG = jnp.sum(u[:, :, None, :] * Gt[None], axis=1)  # (K, N, B)
-    ut = jnp.sum(u * ts.transpose(1, 2, 0), axis=1)  # (K, B)
-    size = jnp.sum(jnp.abs(u), axis=1)
-    certified = (jnp.max(uG, axis=1) <= tol_res * size) & (ut >= tol_feas * size) & jnp.isfinite(size)
+    uG = jnp.sum(u[:, :, :, None] * Gs[:, None], axis=2)  # (c, K, N)
+    ut = jnp.sum(u * ts, axis=2)
+    size = jnp.sum(jnp.abs(u), axis=2)
+    certified = (jnp.max(uG, axis=2) <= tol_res * size) & (ut >= tol_feas * size) & jnp.isfinite(size)
     bad_inf = (status == INFEASIBLE) & ~certified
     status = jnp.where(bad_opt | bad_inf, NUMERICAL, status)
-    value = jnp.where(status == OPTIMAL, value, jnp.inf)
-    back = jnp.argsort(perm, axis=1)  # to the caller's order of right-hand sides
-    return tuple(jnp.take_along_axis(x.T, back, axis=1) for x in (status, value, its))
+    return status, jnp.where(status == OPTIMAL, value, jnp.inf)
 
 
 def simplex_directions(
@@ -376,7 +449,7 @@ def simplex_directions(
     Returns a :class:`DirectionsResult` ((P, K) status, value, pivots).
 
     The K programs of one G share one tableau and are solved by the dual simplex method one after another,
-    each from the basis the previous one ended with (``_solve_chunk_dual``); every optimal vertex is checked
+    each from the basis the previous one ended with (``_dual_lanes``); every optimal vertex is checked
     against the equations and every infeasibility against its Farkas certificate, in float64 on the
     original data (``NUMERICAL`` where a check fails). ``careful`` solves each (G, t_k) on its own with the
     primal engine's careful settings (:func:`simplex`), the fallback for programs without a verdict.
@@ -395,22 +468,20 @@ def simplex_directions(
     tol = {**default_tolerances(G.dtype), **(tol or {})}
     max_iter = int(max_iter if max_iter is not None else 10 * (R + N) + 50)
     bland_after = int(bland_after if bland_after is not None else 2 * (R + N))
-    chunk = int(max(1, min(chunk or (auto_chunk_dual(R, N, K) if _on_cpu() else P), P)))
-    nchunk = -(-P // chunk)
-    pad = nchunk * chunk - P
-    Gp = jnp.pad(G, ((0, pad), (0, 0), (0, 0)))
-    tp = jnp.pad(t, ((0, pad), (0, 0), (0, 0)))
-    cp = jnp.pad(jnp.ones((P, N), G.dtype) if cost is None else jnp.asarray(cost, G.dtype), ((0, pad), (0, 0)))
+    lanes = int(max(1, min(chunk or (auto_chunk_dual(R, N, K) if _on_cpu() else P), P)))
+    cp = jnp.ones((P, N), G.dtype) if cost is None else jnp.asarray(cost, G.dtype)
     kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
-    if nchunk == 1:
-        out = _solve_chunk_dual(Gp, tp, cp, **kw)
-    else:
-        out = jax.lax.map(
-            lambda xs: _solve_chunk_dual(*xs, **kw),
-            (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, K, R), cp.reshape(nchunk, chunk, N)),
-        )
-        out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
-    status, value, its = (o[:P] for o in out)
+    G, t = jnp.asarray(G), jnp.asarray(t)
+    perm, tq, k0 = _dual_order(t)
+    status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, lanes, **kw)
+    # the checks, in chunks of ``lanes`` programs (their intermediates are (K, R, N) per program)
+    nchunk = -(-P // lanes)
+    pad = lambda x: jnp.pad(x, [(0, nchunk * lanes - P)] + [(0, 0)] * (x.ndim - 1))  # noqa: E731
+    parts = tuple(pad(x).reshape((nchunk, lanes) + x.shape[1:]) for x in (G, tq, status, value, xs, bs))
+    status, value = jax.lax.map(lambda xs: _dual_check(*xs, **kw), parts)
+    status, value = (x.reshape(nchunk * lanes, K)[:P] for x in (status, value))
+    back = jnp.argsort(perm, axis=1)  # to the caller's order of right-hand sides
+    status, value, its = (jnp.take_along_axis(x, back, axis=1) for x in (status, value, its))
     # The few programs without a verdict (a failed check, the cap) are solved again by the primal engine
     # in the same call: up to ``spare`` of them, so that a re-run (and its compilation) is rarely needed.
     spare = max(8, -(-P * K // 64))
@@ -427,19 +498,18 @@ def simplex_directions(
 
 
 def _on_cpu() -> bool:
-    """Whether the default backend is the CPU. The chunk sizes are tuned for it: one core runs a call's
-    loops one after another, so small chunks waste least on their slowest program. An accelerator runs
-    the lanes of one loop in parallel, so there every program of a call goes into one loop (untested here:
-    no GPU was available)."""
+    """Whether the default backend is the CPU. The lane and chunk counts are tuned for it: one core runs
+    a loop's lanes one after another. An accelerator runs the lanes of one loop in parallel, so there
+    every program of a call gets its own lane (untested here: no GPU was available)."""
     return jax.default_backend() == "cpu"
 
 
 def auto_chunk_dual(R: int, N: int, K: int) -> int:
-    """Tableaux per dual simplex loop: the largest power of two from 2 to 16 with at most about 20,000
-    tableau entries per loop (measured on a 2-core CPU: 16 for three discs or three spheres, 8 and 4 for
-    the larger 3D programs of the mixed file, which run 3-4x slower at 16)."""
+    """Lanes of the dual simplex loop (tableaux pivoted at once): the largest power of two from 2 to 16
+    with at most about 24,000 tableau entries in all. Measured on a 2-core CPU (the 3D mixed file's six
+    kinds of program): a step costs about the same per lane up to there and 2-4x more per lane beyond."""
     c = 16
-    while c > 2 and c * (R + 1) * (N + K + R) > 20000:
+    while c > 2 and c * (R + 1) * (N + K + R) > 24000:
         c //= 2
     return c
 

@@ -148,3 +148,25 @@ def test_directions_checks_catch_a_wrong_tableau_decision():
             decided = st <= INFEASIBLE
             assert (st == NUMERICAL).any(), loose
             np.testing.assert_array_equal(st[decided], np.asarray(exact.status)[decided])
+
+
+def test_directions_do_not_depend_on_the_lanes():
+    """The dual simplex loop pivots ``lanes`` tableaux at once and a lane whose program is done takes the
+    next one of the queue: every lane count (1, a few, all programs in one loop) gives the same answers,
+    and the programs that take many pivots (the later, mostly infeasible ones) do not hold the others."""
+    import jax
+
+    from afc_jax._lp import simplex_directions
+
+    rng = np.random.default_rng(11)
+    G, t = _directions_programs(rng, 45, 8, 9, 20)
+    t[:7] = 0.0  # programs with nothing to solve (a padded object) are never given a lane
+    with jax.enable_x64(True):
+        runs = [jax.jit(simplex_directions, static_argnames="chunk")(G, t, chunk=c) for c in (1, 3, 16, 45)]
+    status = np.asarray(runs[0].status)
+    assert (status[:7] == OPTIMAL).all() and (np.asarray(runs[0].value)[:7] == 0).all()
+    assert {OPTIMAL, INFEASIBLE} <= set(np.unique(status[7:])) <= {OPTIMAL, INFEASIBLE}
+    for r in runs[1:]:
+        np.testing.assert_array_equal(np.asarray(r.status), status)
+        np.testing.assert_array_equal(np.asarray(r.iterations), np.asarray(runs[0].iterations))
+        np.testing.assert_allclose(np.asarray(r.value), np.asarray(runs[0].value), rtol=1e-12)
