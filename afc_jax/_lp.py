@@ -239,7 +239,9 @@ def _row_scale(G, t):
     return jnp.where(scale > 0, scale, 1.0)
 
 
-def _dual_lanes(G, t, cost, k0, lanes, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost):
+def _dual_lanes(
+    G, t, cost, k0, lanes, refill_lanes=True, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost
+):
     """The dual simplex loop over all P programs of a call, ``lanes`` tableaux at a time. G: (P, R, N),
     t: (P, K, R) (zero right-hand sides first, ``k0`` (P,) the first non-zero one), cost (P, N) >= 0.
 
@@ -252,10 +254,12 @@ def _dual_lanes(G, t, cost, k0, lanes, *, max_iter, bland_after, tol_piv, tol_fe
     entering column (that row of B^-1 is a Farkas certificate). An artificial that leaves is never needed
     again (it is fixed at 0), so the artificial columns are not kept.
 
-    A lane whose program is done takes the next program of the queue in the same loop, so no lane waits
-    for the slowest program of a fixed chunk (measured: with chunks of 16, 2.4x more lane-steps than
-    pivots on the 3D mixed file). Returns, per program and right-hand side (P, K): status, value, pivots,
-    and the snapshot the checks need (basic values, or the certificate u, and the basis: (P, K, R)).
+    With ``refill_lanes``, a lane whose program is done takes the next program of the queue in the same
+    loop, so no lane waits for the slowest program of a fixed chunk (measured: with chunks of 16, 2.4x
+    more lane-steps than pivots on the 3D mixed file); without it the loop solves the first ``lanes``
+    programs only (a fixed chunk: cheaper per step where tableaux are small). Returns, per program and
+    right-hand side (P, K): status, value, pivots, and the snapshot the checks need (basic values, or the
+    certificate u, and the basis: (P, K, R)).
     """
     G, t, cost = jnp.asarray(G), jnp.asarray(t), jnp.asarray(cost)
     P, R, N = G.shape
@@ -374,6 +378,8 @@ def _dual_lanes(G, t, cost, k0, lanes, *, max_iter, bland_after, tol_piv, tol_fe
         # faster than refilling each lane at once), or any once the queue is empty
         done = jnp.sum((k >= K) & (prog < P))
         go = (done >= max(1, L // 4)) | ((done > 0) & (nxt >= nwork))
+        if not refill_lanes:
+            return (n + 1,) + s
         return (n + 1,) + jax.lax.cond(go, refill, lambda s: s, s)
 
     # every right-hand side ends within max_iter + 1 steps of its lane; the cap is only a backstop
@@ -402,7 +408,8 @@ def _dual_lanes(G, t, cost, k0, lanes, *, max_iter, bland_after, tol_piv, tol_fe
         lane0,
         out0,
     )
-    return jax.lax.while_loop(cond, step, (jnp.int32(0),) + refill(s0))[-1]
+    s = jax.lax.while_loop(cond, step, (jnp.int32(0),) + refill(s0))
+    return refill(s[1:])[-1]  # the answers of lanes still holding theirs
 
 
 def _dual_check(G, t, status, value, xs, bs, *, tol_res, tol_feas, **_):
@@ -468,16 +475,24 @@ def simplex_directions(
     tol = {**default_tolerances(G.dtype), **(tol or {})}
     max_iter = int(max_iter if max_iter is not None else 10 * (R + N) + 50)
     bland_after = int(bland_after if bland_after is not None else 2 * (R + N))
-    lanes = int(max(1, min(chunk or (auto_chunk_dual(R, N, K) if _on_cpu() else P), P)))
     cp = jnp.ones((P, N), G.dtype) if cost is None else jnp.asarray(cost, G.dtype)
     kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
     G, t = jnp.asarray(G), jnp.asarray(t)
     perm, tq, k0 = _dual_order(t)
-    status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, lanes, **kw)
-    # the checks, in chunks of ``lanes`` programs (their intermediates are (K, R, N) per program)
+    # small tableaux (2D scenes): fixed chunks, one loop each, are cheaper than refilled lanes (a refill
+    # costs several of their pivots); larger ones: one loop whose lanes are refilled (``_dual_lanes``)
+    fixed = chunk is None and _on_cpu() and (R + 1) * (N + K + R) < FIXED_CHUNK_ENTRIES
+    lanes = int(max(1, min(chunk or (auto_chunk_dual(R, N, K, fixed) if _on_cpu() else P), P)))
     nchunk = -(-P // lanes)
     pad = lambda x: jnp.pad(x, [(0, nchunk * lanes - P)] + [(0, 0)] * (x.ndim - 1))  # noqa: E731
-    parts = tuple(pad(x).reshape((nchunk, lanes) + x.shape[1:]) for x in (G, tq, status, value, xs, bs))
+    chunked = lambda xs: tuple(pad(x).reshape((nchunk, lanes) + x.shape[1:]) for x in xs)  # noqa: E731
+    if fixed:
+        out = jax.lax.map(lambda x: _dual_lanes(*x, lanes, refill_lanes=False, **kw), chunked((G, tq, cp, k0)))
+        status, value, its, xs, bs = (o.reshape((nchunk * lanes,) + o.shape[2:])[:P] for o in out)
+    else:
+        status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, lanes, **kw)
+    # the checks, in chunks of ``lanes`` programs (their intermediates are (K, R, N) per program)
+    parts = chunked((G, tq, status, value, xs, bs))
     status, value = jax.lax.map(lambda xs: _dual_check(*xs, **kw), parts)
     status, value = (x.reshape(nchunk * lanes, K)[:P] for x in (status, value))
     back = jnp.argsort(perm, axis=1)  # to the caller's order of right-hand sides
@@ -504,14 +519,25 @@ def _on_cpu() -> bool:
     return jax.default_backend() == "cpu"
 
 
-def auto_chunk_dual(R: int, N: int, K: int) -> int:
-    """Lanes of the dual simplex loop (tableaux pivoted at once): the largest power of two from 2 to 16
-    with at most about 24,000 tableau entries in all. Measured on a 2-core CPU (the 3D mixed file's six
-    kinds of program): a step costs about the same per lane up to there and 2-4x more per lane beyond."""
-    c = 16
-    while c > 2 and c * (R + 1) * (N + K + R) > 24000:
-        c //= 2
-    return c
+FIXED_CHUNK_ENTRIES = 1100
+"""Tableaux of fewer entries ((R + 1) (N + K + R)) are solved in fixed chunks, larger ones in refilled lanes."""
+
+
+def auto_chunk_dual(R: int, N: int, K: int, fixed: bool = False) -> int:
+    """Lanes of the dual simplex loop (tableaux pivoted at once). Refilled lanes: 12, 8, 4 or 2, the
+    largest with at most about 24,000 tableau entries in all; fixed chunks (small tableaux): 16 down to 2,
+    at most about 20,000. Measured on a 2-core CPU over the programs of three and six discs, three
+    spheres and the 3D mixed file: beyond those sizes a step costs 2-4x more per lane, and 16 refilled
+    lanes ran 1.7x slower than 12 on the six discs' first-kind programs."""
+    if fixed:
+        c = 16
+        while c > 2 and c * (R + 1) * (N + K + R) > 20000:
+            c //= 2
+        return c
+    for c in (12, 8, 4):
+        if c * (R + 1) * (N + K + R) <= 24000:
+            return c
+    return 2
 
 
 def auto_chunk(R: int, N: int) -> int:

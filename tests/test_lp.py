@@ -152,17 +152,18 @@ def test_directions_checks_catch_a_wrong_tableau_decision():
 
 def test_directions_do_not_depend_on_the_lanes():
     """The dual simplex loop pivots ``lanes`` tableaux at once and a lane whose program is done takes the
-    next one of the queue: every lane count (1, a few, all programs in one loop) gives the same answers,
-    and the programs that take many pivots (the later, mostly infeasible ones) do not hold the others."""
+    next one of the queue: every lane count (1, a few, all programs in one loop) gives the same answers
+    as the fixed chunks that small tableaux get by default (``chunk=None`` here on the CPU)."""
     import jax
 
-    from afc_jax._lp import simplex_directions
+    from afc_jax._lp import FIXED_CHUNK_ENTRIES, simplex_directions
 
     rng = np.random.default_rng(11)
     G, t = _directions_programs(rng, 45, 8, 9, 20)
     t[:7] = 0.0  # programs with nothing to solve (a padded object) are never given a lane
     with jax.enable_x64(True):
-        runs = [jax.jit(simplex_directions, static_argnames="chunk")(G, t, chunk=c) for c in (1, 3, 16, 45)]
+        runs = [jax.jit(simplex_directions, static_argnames="chunk")(G, t, chunk=c) for c in (None, 1, 3, 16, 45)]
+    assert (9 + 1) * (20 + 8 + 9) < FIXED_CHUNK_ENTRIES  # chunk=None: fixed chunks on the CPU
     status = np.asarray(runs[0].status)
     assert (status[:7] == OPTIMAL).all() and (np.asarray(runs[0].value)[:7] == 0).all()
     assert {OPTIMAL, INFEASIBLE} <= set(np.unique(status[7:])) <= {OPTIMAL, INFEASIBLE}
