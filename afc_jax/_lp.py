@@ -240,10 +240,11 @@ def _row_scale(G, t):
 
 
 def _dual_lanes(
-    G, t, cost, k0, lanes, refill_lanes=True, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost
+    G, t, cost, k0, scale, lanes, refill_lanes=True, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost
 ):
     """The dual simplex loop over all P programs of a call, ``lanes`` tableaux at a time. G: (P, R, N),
-    t: (P, K, R) (zero right-hand sides first, ``k0`` (P,) the first non-zero one), cost (P, N) >= 0.
+    t: (P, K, R) (zero right-hand sides first, ``k0`` (P,) the first non-zero one), cost (P, N) >= 0,
+    ``scale`` (P, R) the rows' equilibration (``_row_scale``).
 
     Each lane holds one program's tableau ``[G | t_1 .. t_K | B^-1]`` (equilibrated rows, the reduced costs
     below) and drives its K right-hand sides to optimality or infeasibility one after another, each from
@@ -261,13 +262,11 @@ def _dual_lanes(
     right-hand side (P, K): status, value, pivots, and the snapshot the checks need (basic values, or the
     certificate u, and the basis: (P, K, R)).
     """
-    G, t, cost = jnp.asarray(G), jnp.asarray(t), jnp.asarray(cost)
     P, R, N = G.shape
     K = t.shape[1]
     L = lanes
     W = N + K + R
     dtype = G.dtype
-    scale = _row_scale(G, t)
     work = k0 < K
     order = jnp.argsort(~work, stable=True).astype(jnp.int32)  # programs with work first, in order
     nwork = jnp.sum(work).astype(jnp.int32)
@@ -275,7 +274,6 @@ def _dual_lanes(
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
     eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, L))
     lane = jnp.arange(L)
-
     iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
 
     def refill(s):
@@ -374,12 +372,12 @@ def _dual_lanes(
         itk = jnp.where(fin, 0, itk + pivoting.astype(jnp.int32))
         k = k + fin.astype(jnp.int32)
         s = (T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out)
+        if not refill_lanes:
+            return (n + 1,) + s
         # refilled when a quarter of the lanes are done (a refill costs a few pivots: measured 1.2-1.4x
         # faster than refilling each lane at once), or any once the queue is empty
         done = jnp.sum((k >= K) & (prog < P))
         go = (done >= max(1, L // 4)) | ((done > 0) & (nxt >= nwork))
-        if not refill_lanes:
-            return (n + 1,) + s
         return (n + 1,) + jax.lax.cond(go, refill, lambda s: s, s)
 
     # every right-hand side ends within max_iter + 1 steps of its lane; the cap is only a backstop
@@ -412,14 +410,13 @@ def _dual_lanes(
     return refill(s[1:])[-1]  # the answers of lanes still holding theirs
 
 
-def _dual_check(G, t, status, value, xs, bs, *, tol_res, tol_feas, **_):
+def _dual_check(G, t, scale, status, value, xs, bs, *, tol_res, tol_feas, **_):
     """The checks of the dual simplex answers of a chunk, on the original equilibrated data. G: (c, R, N),
-    t: (c, K, R); status, value: (c, K); xs, bs: (c, K, R). An optimal vertex (the basic structurals'
+    t: (c, K, R), scale: (c, R); status, value: (c, K); xs, bs: (c, K, R). An optimal vertex (the basic structurals'
     values) must solve the equations; an infeasible verdict must come with its Farkas certificate
     (u^T G <= 0 < u^T t). A failed check is NUMERICAL."""
     R = G.shape[1]
     N = G.shape[2]
-    scale = _row_scale(G, t)
     Gs = G / scale[:, :, None]  # (c, R, N)
     ts = t / scale[:, None, :]  # (c, K, R)
     structural = bs >= 0  # (c, K, R): row i's basic variable is a structural
@@ -479,20 +476,25 @@ def simplex_directions(
     kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
     G, t = jnp.asarray(G), jnp.asarray(t)
     perm, tq, k0 = _dual_order(t)
+    scale = _row_scale(G, tq)
     # small tableaux (2D scenes): fixed chunks, one loop each, are cheaper than refilled lanes (a refill
     # costs several of their pivots); larger ones: one loop whose lanes are refilled (``_dual_lanes``)
     fixed = chunk is None and _on_cpu() and (R + 1) * (N + K + R) < FIXED_CHUNK_ENTRIES
     lanes = int(max(1, min(chunk or (auto_chunk_dual(R, N, K, fixed) if _on_cpu() else P), P)))
     nchunk = -(-P // lanes)
-    pad = lambda x: jnp.pad(x, [(0, nchunk * lanes - P)] + [(0, 0)] * (x.ndim - 1))  # noqa: E731
-    chunked = lambda xs: tuple(pad(x).reshape((nchunk, lanes) + x.shape[1:]) for x in xs)  # noqa: E731
+
+    def chunked(x, fill=0):  # (nchunk, lanes, ...), padded with programs that have nothing to solve
+        x = jnp.pad(x, [(0, nchunk * lanes - P)] + [(0, 0)] * (x.ndim - 1), constant_values=fill)
+        return x.reshape((nchunk, lanes) + x.shape[1:])
+
     if fixed:
-        out = jax.lax.map(lambda x: _dual_lanes(*x, lanes, refill_lanes=False, **kw), chunked((G, tq, cp, k0)))
+        parts = (chunked(G), chunked(tq), chunked(cp), chunked(k0, K), chunked(scale, 1.0))
+        out = jax.lax.map(lambda x: _dual_lanes(*x, lanes, refill_lanes=False, **kw), parts)
         status, value, its, xs, bs = (o.reshape((nchunk * lanes,) + o.shape[2:])[:P] for o in out)
     else:
-        status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, lanes, **kw)
+        status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, scale, lanes, **kw)
     # the checks, in chunks of ``lanes`` programs (their intermediates are (K, R, N) per program)
-    parts = chunked((G, tq, status, value, xs, bs))
+    parts = (chunked(G), chunked(tq), chunked(scale, 1.0)) + tuple(map(chunked, (status, value, xs, bs)))
     status, value = jax.lax.map(lambda xs: _dual_check(*xs, **kw), parts)
     status, value = (x.reshape(nchunk * lanes, K)[:P] for x in (status, value))
     back = jnp.argsort(perm, axis=1)  # to the caller's order of right-hand sides
