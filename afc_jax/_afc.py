@@ -142,10 +142,17 @@ def kind_rows(batch: SceneBatch) -> tuple[int, int]:
 
 
 def analyse_batch_impl(
-    batch: SceneBatch, *, lp_chunk: int | None = None, rank_rtol: float = 1e-9, careful: bool = False
+    batch: SceneBatch,
+    *,
+    lp_chunk: int | None = None,
+    rank_rtol: float = 1e-9,
+    careful: bool = False,
+    split_kinds: bool = True,
 ) -> AFCResult:
     """Traceable body of :func:`analyse_batch`. The programs are solved for the normalised scene
-    (:func:`afc_jax.normalise`), so verdicts do not depend on units or position."""
+    (:func:`afc_jax.normalise`), so verdicts do not depend on units or position. ``split_kinds=False``
+    solves the first- and second-kind programs in one call of the LP engine (padded to the larger row
+    count): the program compiles in about 60% of the time, for small batches where compiling dominates."""
     exact = jax.vmap(scales)(batch)
     batch, sc = jax.vmap(normalise)(batch, exact)
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
@@ -158,7 +165,7 @@ def analyse_batch_impl(
     # by the dual simplex method (``afc_jax._lp.simplex_directions``).
     R1, R2 = kind_rows(batch)
     solve = functools.partial(simplex_directions, chunk=lp_chunk, careful=careful)
-    if min(R1, R2) <= 0.75 * max(R1, R2):
+    if split_kinds and min(R1, R2) <= 0.75 * max(R1, R2):
         st1, v1, it1 = solve(G[:, :M, :R1].reshape(-1, R1, N), t[:, :M, :, :R1].reshape(-1, nd, R1))
         st2, v2, it2 = solve(G[:, M, :R2], t[:, M, :, :R2])
     else:

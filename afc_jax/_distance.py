@@ -127,14 +127,22 @@ class Distance(eqx.Module):
 
 
 def distance(
-    batch: SceneBatch, norm: str = "l1", *, differentiable: bool = True, careful: bool = False, need=None
+    batch: SceneBatch,
+    norm: str = "l1",
+    *,
+    differentiable: bool = True,
+    careful: bool = False,
+    need=None,
+    split_kinds: bool = True,
 ) -> Distance:
     """The distances to AFC (module docstring) of a padded batch: traceable; differentiable unless
     ``differentiable=False`` (which skips the dual solves of the LP sensitivities: for sweeps and reports).
     ``careful``: the LP engine's fallback settings, for programs that did not converge (``converged``).
     ``need``: optionally ``(first (B, M, 2q), second (B, 2q))`` booleans, the directions whose program is
     not known to be feasible (status not OPTIMAL in the analysis); the others have D_k = 0 exactly (a
-    feasible lam leaves no residual) and are not solved."""
+    feasible lam leaves no residual) and are not solved. ``split_kinds=False`` solves both kinds' programs
+    in one call, padded to the larger row count (the same values; faster to compile, slower to run), as
+    they are anyway where the row counts differ by less than a quarter."""
     if norm not in ("l1", "l2"):
         raise ValueError(f"distance: norm must be 'l1' or 'l2', got {norm!r}")
     unit, _ = jax.vmap(lambda s: normalise(s, pow2=False))(batch)
@@ -174,8 +182,12 @@ def distance(
 
     if need is not None:  # a zero right-hand side: D_k = 0, solved at once
         t = t * jnp.concatenate([need[0], need[1][:, None]], axis=1)[..., None].astype(t.dtype)
-    d1, s1 = solve_kind(G[:, :M], t[:, :M], R1)
-    d2, s2 = solve_kind(G[:, M:], t[:, M:], R2)
+    if split_kinds and min(R1, R2) <= 0.75 * max(R1, R2):  # as the analysis: apart where padding costs
+        d1, s1 = solve_kind(G[:, :M], t[:, :M], R1)
+        d2, s2 = solve_kind(G[:, M:], t[:, M:], R2)
+    else:  # padded rows are 0 = 0: their slacks stay at 0 and cost nothing
+        d, s = solve_kind(G, t, R)
+        d1, s1, d2, s2 = d[:, :M], s[:, :M], d[:, M:], s[:, M:]
     mask = batch.object_mask
     per_object = jnp.where(mask, jnp.max(d1, axis=2), 0.0)
     ok1 = jnp.all(jnp.where(mask[:, :, None], s1 == CONVERGED, True), axis=(1, 2))

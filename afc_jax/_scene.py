@@ -21,7 +21,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
 from ._auto_contacts import auto_contacts, scene_size
-from ._contacts import program_shape
+from ._contacts import model_sizes, program_shape
 from ._shapes import ROUND, object_mass, parse_shape, round_shape
 from ._validate import (  # noqa: F401  (SceneError and the limits are re-exported)
     MAX_MAGNITUDE,
@@ -461,6 +461,27 @@ def solve_seconds(key: tuple) -> float:
     dim, h, M, F, C = key
     q, R, N = program_shape(dim, h, M, F, C)
     return SECONDS_PER_WORK * (M + 1) * 2 * q * (R + 2) * (max(1, N) + 1) * R
+
+
+SPLIT_COMPILE_SECONDS = 2.0  # measured: what solving the two kinds apart adds to a 3D shape's compilation
+
+
+def split_kinds(key: tuple, scenes: Sequence[Scene]) -> bool:
+    """Whether a group of ``scenes`` padded to ``key`` solves its first- and second-kind programs apart
+    (each at its own row count, ``afc_jax._afc.analyse_batch_impl``) or in one call padded to the larger.
+    Apart is faster to run and slower to compile (by about ``SPLIT_COMPILE_SECONDS`` where nothing serves
+    compiled programs; loading one from JAX's persistent compilation cache costs the same either way):
+    apart when the time the padding would add to solving these scenes' real objects is the larger."""
+    dim, h, M, F, C = key
+    q, c, _ = model_sizes(dim, h)
+    _, R, N = program_shape(dim, h, M, F, C)
+    R1, R2 = q + c * C, q * M
+    if min(R1, R2) > 0.75 * R:  # solved in one call anyway
+        return True
+    saved = SPLIT_COMPILE_SECONDS if not jax.config.jax_compilation_cache_dir else 0.0
+    work = lambda rows: (R + 2) * (max(1, N) + 1) * R - (rows + 2) * (max(1, N) + 1) * rows  # noqa: E731
+    extra = SECONDS_PER_WORK * 2 * q * (work(R1) * sum(s.m for s in scenes) + work(R2) * len(scenes))
+    return extra > saved
 
 
 def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:

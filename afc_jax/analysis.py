@@ -19,12 +19,16 @@ from ._distance import distance
 from ._contacts import model_sizes
 from ._driver import solve_with_careful_rerun
 from ._lp import OPTIMAL, Status, unfinished
-from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes
+from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes, split_kinds
 
 CHUNK_SCENES = 4096
 _analyse_job = ShapeCache(analyse_batch_impl, "analyse", exportable=True)
 _distance_job = ShapeCache(
-    lambda b, need, careful: distance(b, differentiable=False, careful=careful, need=need), "distance", exportable=True
+    lambda b, need, careful, split_kinds: distance(
+        b, differentiable=False, careful=careful, need=need, split_kinds=split_kinds
+    ),
+    "distance",
+    exportable=True,
 )
 
 _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_per_object", "z_first", "status_first")
@@ -116,18 +120,21 @@ class Analyser:
         return len(self.scenes) - 1
 
     def _batches(self, idx: list[int]):
-        """``(part, batch)`` for ``scenes[idx]``: grouped by padded shape (``_scene.group``), each group in
-        chunks of one size (the last padded with its first scene), so that each shape is traced and
-        compiled once: a power of two for small groups (few sizes across calls), else equal chunks, a
-        multiple of the threads in number and of 16 scenes in size."""
-        for (dim, h, M, F, C), members in group([self.scenes[k] for k in idx]).items():
+        """``(part, batch, split)`` for ``scenes[idx]``: grouped by padded shape (``_scene.group``), each
+        group in chunks of one size (the last padded with its first scene), so that each shape is traced
+        and compiled once: a power of two for small groups (few sizes across calls), else equal chunks, a
+        multiple of the threads in number and of 16 scenes in size. ``split``: whether the group solves
+        its two kinds apart (``_scene.split_kinds``)."""
+        for key, members in group([self.scenes[k] for k in idx]).items():
+            dim, h, M, F, C = key
             members = [idx[j] for j in members]
+            split = split_kinds(key, [self.scenes[k] for k in members])
             per = program_bytes(dim, M, F, C, h)
             n, cap = len(members), max(1, min(self.chunk_scenes, BATCH_BYTES // max(per, 1)))
-            if n < 512:  # one chunk (a power of two) unless memory says otherwise: a second shape to trace
-                # would cost more than the second thread saves
+            if n < 512:  # one chunk (a power of two) unless memory says otherwise, then chunks of one
+                # size: a second shape to compile would cost more than the second thread saves
                 step = _chunk_size(n, self.chunk_scenes, per)
-                sizes = [_chunk_size(min(step, n - s), step, per) for s in range(0, n, step)]
+                sizes = [step] * -(-n // step)
             else:
                 k = self.threads * -(-(-(-n // cap)) // self.threads)  # a multiple of the threads
                 step = min(cap, -(-(-(-n // k)) // 16) * 16)
@@ -136,13 +143,13 @@ class Analyser:
                 part = members[start : start + step]
                 chunk = [self.scenes[j] for j in part]
                 chunk += [chunk[0]] * (size - len(part))  # same shape
-                yield part, pack(chunk, M=M, F=F, C=C)
+                yield part, pack(chunk, M=M, F=F, C=C), split
 
     def _solve(self, idx: np.ndarray, careful: bool) -> list[dict]:
         """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time)."""
         out: list = [None] * len(idx)
         pos = {int(k): j for j, k in enumerate(idx)}
-        solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], careful=careful)))  # noqa: E731
+        solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], careful=careful, split_kinds=pb[2])))  # noqa: E731
         batches = self._batches([int(k) for k in idx])
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
@@ -159,11 +166,11 @@ class Analyser:
         idx = [k for k, row in enumerate(out) if not (row["first_kind"] and row["second_kind"])]
 
         def solve(pb):
-            part, batch = pb
+            part, batch, split = pb
             need = _needed_directions(out, part, batch)
-            d = jax.device_get(_distance_job(batch, need, careful=False))
+            d = jax.device_get(_distance_job(batch, need, careful=False, split_kinds=split))
             if not np.all(d.converged[: len(part)]):
-                again = jax.device_get(_distance_job(batch, need, careful=True))
+                again = jax.device_get(_distance_job(batch, need, careful=True, split_kinds=split))
                 d = jax.tree_util.tree_map(
                     lambda a, b: np.where(np.reshape(d.converged, (-1,) + (1,) * (a.ndim - 1)), a, b), d, again
                 )
@@ -212,9 +219,10 @@ def analyse_arrays(
 
 
 def _shape_key(part_batch) -> tuple:
-    """The compiled shape a (part, batch) item of ``Analyser._batches`` needs."""
+    """The compiled shape a (part, batch, split) item of ``Analyser._batches`` needs."""
     batch = part_batch[1]
-    return (batch.dim, batch.friction_edges, batch.masses.shape, batch.finger_mu.shape, batch.contact_mu.shape)
+    shape = (batch.dim, batch.friction_edges, batch.masses.shape, batch.finger_mu.shape, batch.contact_mu.shape)
+    return shape + (part_batch[2],)
 
 
 def _needed_directions(rows: list[dict], part: list[int], batch) -> tuple[np.ndarray, np.ndarray]:

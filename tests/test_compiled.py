@@ -92,3 +92,30 @@ def test_programs_unused_for_a_month_are_removed(tmp_path):
         assert not old.exists() and recent.exists()
     finally:
         _compiled._store = saved
+
+
+def test_a_small_group_compiles_one_chunk_size_and_one_solve_for_both_kinds():
+    """A group of a few dozen large scenes (capped by memory to chunks of less than all of them) is sent in
+    chunks of one size (the last padded), so its shape compiles once; and without a compilation cache its
+    two kinds share one LP call (compiling dominates such a call). A large group keeps them apart."""
+    import jax
+    import numpy as np
+
+    import afc_jax
+    from afc_jax import generate as gen
+    from afc_jax._scene import group, split_kinds
+
+    if jax.config.jax_compilation_cache_dir:
+        pytest.skip("a compilation cache is configured: the kinds are always solved apart")
+    rng = np.random.default_rng(5)
+    scenes = [afc_jax.parse_scene(gen.random_scene(rng, 3, int(rng.integers(3, 6)), 14, friction_edges=12))
+              for _ in range(61)]  # fmt: skip
+    an = afc_jax.analysis.Analyser()
+    for s in scenes:
+        an.add(s)
+    batches = list(an._batches(list(range(len(scenes)))))
+    assert len(batches) > 1 and len({b.masses.shape[0] for _, b, _ in batches}) == 1
+    assert sorted(k for part, _, _ in batches for k in part) == list(range(len(scenes)))
+    assert not any(split for _, _, split in batches)
+    (key,) = group(scenes)
+    assert split_kinds(key, scenes * 100)

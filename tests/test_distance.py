@@ -4,6 +4,7 @@ and translation invariance, envelope-theorem gradients against finite difference
 boundary, and the fields check --json reports."""
 
 import copy
+import functools
 
 import equinox as eqx
 import jax
@@ -14,6 +15,8 @@ from scipy.optimize import nnls as scipy_nnls
 
 import afc_jax
 from afc_jax import generate as gen
+from afc_jax._afc import analyse_batch_impl, kind_rows
+from afc_jax._distance import distance
 from conftest import degenerate_family
 from test_units import UNITS, rescale
 
@@ -208,3 +211,24 @@ def test_reported_distances_equal_the_full_computation(oracle_style):
             for kind, full in (("first_kind", d.first), ("second_kind", d.second)):
                 if not reps[k][kind]["holds"]:
                     assert reps[k][kind]["distance"] == pytest.approx(float(full[b]), rel=1e-9, abs=1e-12), (k, kind)
+
+
+def test_both_kinds_in_one_lp_call_give_the_same_answers():
+    """``split_kinds=False`` (both kinds' programs in one call of the LP engine, padded to the larger row
+    count) gives the verdicts, values and distances of the kinds solved apart."""
+    rng = np.random.default_rng(23)
+    scenes = [afc_jax.parse_scene(gen.random_scene(rng, 3, int(rng.integers(2, 5)), int(rng.integers(3, 10))))
+              for _ in range(24)]  # fmt: skip
+    batch = afc_jax.pack(scenes)
+    R1, R2 = kind_rows(batch)
+    assert min(R1, R2) <= 0.75 * max(R1, R2)  # the kinds are solved apart by default
+    a, b = (jax.jit(functools.partial(analyse_batch_impl, split_kinds=s))(batch) for s in (True, False))
+    for name in ("first_per_object", "first_kind", "second_kind", "status_first", "status_second"):
+        np.testing.assert_array_equal(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)))
+    for name in ("z_first", "z_second"):
+        np.testing.assert_allclose(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), rtol=1e-9)
+    assert np.any(~np.asarray(a.first_kind)) and np.any(np.asarray(a.second_kind))
+    da, db = (jax.jit(functools.partial(distance, differentiable=False, split_kinds=s))(batch) for s in (True, False))
+    for name in ("first_per_object", "first", "second"):
+        np.testing.assert_allclose(np.asarray(getattr(da, name)), np.asarray(getattr(db, name)), rtol=1e-9, atol=1e-12)
+    assert np.any(np.asarray(da.first) > 0)

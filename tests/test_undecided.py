@@ -22,8 +22,8 @@ def test_careful_settings_agree():
 def _fake(fail_careful):
     real = analysis._analyse_job  # the analysis job the host driver calls
 
-    def fake(batch, careful=False):
-        res = real(batch, careful=careful)
+    def fake(batch, careful=False, **kw):
+        res = real(batch, careful=careful, **kw)
         if careful and not fail_careful:
             return res
         st = np.asarray(res.status_first).copy()
