@@ -44,6 +44,7 @@ MAX_PROGRAMS = 16
 """Compiled shapes kept by all :class:`ShapeCache` jobs together (about 16,000-30,000 mappings on the CPU backend)."""
 
 _lock = threading.Lock()
+_compile_lock = threading.Lock()
 _programs: OrderedDict = OrderedDict()
 _store: Path | None = None
 _MAGIC = b"afc-jax program 1\n"
@@ -158,8 +159,8 @@ def _export(fn, static: dict, tree, leaves):
         return None
 
 
-def _entry_of(recipe: dict, exported) -> Callable:
-    call = jax.jit(exported.call)
+def _entry_of(recipe: dict, exported, leaves) -> Callable:
+    call = jax.jit(exported.call).lower(*leaves).compile()  # compiled (or loaded) here, not at the first run
     return lambda xs: _rebuild(recipe, call(*xs))
 
 
@@ -173,7 +174,7 @@ def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None
     if got is not None:
         recipe, blob = got
         try:
-            entry = _entry_of(recipe, export.deserialize(bytearray(blob)))
+            entry = _entry_of(recipe, export.deserialize(bytearray(blob)), leaves)
         except Exception:  # a stored program that no longer loads: traced again
             pass
         else:
@@ -190,7 +191,7 @@ def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None
         _write(path, recipe, bytes(exported.serialize()))
     except Exception:  # not serialisable here: used, not kept
         pass
-    return _entry_of(recipe, exported)
+    return _entry_of(recipe, exported, leaves)
 
 
 def _leaf_key(x):
@@ -210,6 +211,15 @@ class ShapeCache:
         self.exportable = exportable
 
     def __call__(self, *args, **static):
+        leaves, entry = self._get(args, static)
+        return entry(leaves)
+
+    def prepare(self, *args, **static) -> None:
+        """Compile (or load) the program of these arguments' shape without running it: the host drivers
+        call it in their own thread, then run the program in a worker thread (``map_in_threads``)."""
+        self._get(args, static)
+
+    def _get(self, args, static: dict):
         leaves, tree = jax.tree.flatten(args)
         key = (
             self.name,
@@ -223,12 +233,16 @@ class ShapeCache:
             if entry is not None:
                 _programs[key] = entry
         if entry is None:
-            entry = self._entry(key, static, tree, leaves)
+            with _compile_lock:  # never two compilations at once (see ``_config.map_in_threads``)
+                with _lock:
+                    entry = _programs.get(key)
+                if entry is None:
+                    entry = self._entry(key, static, tree, leaves)
             with _lock:
                 _programs[key] = entry
                 while len(_programs) > MAX_PROGRAMS:
                     _programs.popitem(last=False)
-        return entry(leaves)
+        return leaves, entry
 
     def _entry(self, key, static: dict, tree, leaves) -> Callable:
         store = _store
@@ -240,7 +254,8 @@ class ShapeCache:
                 if entry is not None:
                     return entry
         jitted = jax.jit(functools.partial(self.fn, **static))
-        return lambda leaves: jitted(*jax.tree.unflatten(tree, leaves))
+        compiled = jitted.lower(*jax.tree.unflatten(tree, leaves)).compile()  # here, not at the first run
+        return lambda leaves: compiled(*jax.tree.unflatten(tree, leaves))
 
 
 def programs_held() -> int:

@@ -66,13 +66,18 @@ def host_threads() -> int:
     return max(1, min(n, 8))
 
 
-def map_in_threads(fn: Callable, items: Iterable, threads: int, key: Callable | None = None) -> Iterator:
+def map_in_threads(
+    fn: Callable, items: Iterable, threads: int, key: Callable | None = None, prepare: Callable | None = None
+) -> Iterator:
     """``fn`` over ``items`` in order, with up to ``threads`` calls running at once (a thread pool; at most
     2 x threads items taken ahead, so that a long list is not built in memory). Each call runs with the
     caller's 64-bit setting (``jax.enable_x64`` is thread-local). ``key(item)`` names the compiled shape an
-    item needs: the first item of each shape runs in the calling thread, so that compilation (and the
-    write to the persistent cache) never happens in a worker thread and never two at once (with jax
-    0.10, compiling in pool threads crashed two test processes, once in the cache writer, once in XLA)."""
+    item needs: for the first item of each shape, ``prepare(item)`` (which compiles its program without
+    running it) runs in the calling thread and ``fn(item)`` in the pool, so that the pool solves earlier
+    items while the next shape is compiled or loaded; without ``prepare`` that first item runs in the
+    calling thread. Either way compilation (and the write to the persistent cache) never happens in a
+    worker thread and never two at once (with jax 0.10, compiling in pool threads crashed two test
+    processes, once in the cache writer, once in XLA)."""
     if threads <= 1:
         yield from map(fn, items)
         return
@@ -90,7 +95,11 @@ def map_in_threads(fn: Callable, items: Iterable, threads: int, key: Callable | 
             if key is not None and k not in done:  # a new shape: compiled here, in the calling thread
                 fut: Future = Future()
                 try:
-                    fut.set_result(fn(item))
+                    if prepare is None:
+                        fut.set_result(fn(item))
+                    else:
+                        prepare(item)
+                        fut = pool.submit(run, item)
                 except Exception as e:  # re-raised in order, like a pool future (Ctrl-C stops at once)
                     fut.set_exception(e)
                 done.add(k)

@@ -150,8 +150,9 @@ class Analyser:
         out: list = [None] * len(idx)
         pos = {int(k): j for j, k in enumerate(idx)}
         solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], careful=careful, split_kinds=pb[2])))  # noqa: E731
+        prepare = lambda pb: _analyse_job.prepare(pb[1], careful=careful, split_kinds=pb[2])  # noqa: E731
         batches = self._batches([int(k) for k in idx])
-        for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key):
+        for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
                 out[pos[k]] = row
             if self.progress is not None and not careful:
@@ -176,7 +177,11 @@ class Analyser:
                 )
             return part, d
 
-        for part, d in map_in_threads(solve, self._batches(idx), self.threads, key=_shape_key):
+        def prepare(pb):
+            part, batch, split = pb
+            _distance_job.prepare(batch, _needed_directions(out, part, batch), careful=False, split_kinds=split)
+
+        for part, d in map_in_threads(solve, self._batches(idx), self.threads, key=_shape_key, prepare=prepare):
             for b, k in enumerate(part):
                 row, m = out[k], self.scenes[k].m
                 if not d.converged[b]:  # still unfinished: no distance rather than a wrong one

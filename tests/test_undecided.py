@@ -43,6 +43,7 @@ def _fake(fail_careful):
             }
         )
 
+    fake.prepare = real.prepare  # compiles the real job's program (the driver calls it first)
     return fake
 
 
