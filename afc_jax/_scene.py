@@ -466,6 +466,11 @@ def solve_seconds(key: tuple) -> float:
 SPLIT_COMPILE_SECONDS = 2.0  # measured: what solving the two kinds apart adds to a 3D shape's compilation
 
 
+def _compilation_cache_configured() -> bool:
+    """Whether this process has JAX's persistent compilation cache (the CLI's, or the user's own)."""
+    return bool(jax.config.jax_compilation_cache_dir)
+
+
 def split_kinds(key: tuple, scenes: Sequence[Scene]) -> bool:
     """Whether a group of ``scenes`` padded to ``key`` solves its first- and second-kind programs apart
     (each at its own row count, ``afc_jax._afc.analyse_batch_impl``) or in one call padded to the larger.
@@ -478,7 +483,7 @@ def split_kinds(key: tuple, scenes: Sequence[Scene]) -> bool:
     R1, R2 = q + c * C, q * M
     if min(R1, R2) > 0.75 * R:  # solved in one call anyway
         return True
-    saved = SPLIT_COMPILE_SECONDS if not jax.config.jax_compilation_cache_dir else 0.0
+    saved = 0.0 if _compilation_cache_configured() else SPLIT_COMPILE_SECONDS
     work = lambda rows: (R + 2) * (max(1, N) + 1) * R - (rows + 2) * (max(1, N) + 1) * rows  # noqa: E731
     extra = SECONDS_PER_WORK * 2 * q * (work(R1) * sum(s.m for s in scenes) + work(R2) * len(scenes))
     return extra > saved

@@ -94,19 +94,20 @@ def test_programs_unused_for_a_month_are_removed(tmp_path):
         _compiled._store = saved
 
 
-def test_a_small_group_compiles_one_chunk_size_and_one_solve_for_both_kinds():
+def test_a_small_group_compiles_one_chunk_size_and_one_solve_for_both_kinds(monkeypatch):
     """A group of a few dozen large scenes (capped by memory to chunks of less than all of them) is sent in
     chunks of one size (the last padded), so its shape compiles once; and without a compilation cache its
-    two kinds share one LP call (compiling dominates such a call). A large group keeps them apart."""
-    import jax
+    two kinds share one LP call (compiling dominates such a call). A large group keeps them apart, and so
+    does any group where a compilation cache serves the programs (the CLI's processes)."""
     import numpy as np
 
     import afc_jax
+    from afc_jax import _scene
     from afc_jax import generate as gen
     from afc_jax._scene import group, split_kinds
 
-    if jax.config.jax_compilation_cache_dir:
-        pytest.skip("a compilation cache is configured: the kinds are always solved apart")
+    # an earlier test may have run the CLI in this process, which turns JAX's compilation cache on
+    monkeypatch.setattr(_scene, "_compilation_cache_configured", lambda: False)
     rng = np.random.default_rng(5)
     scenes = [afc_jax.parse_scene(gen.random_scene(rng, 3, int(rng.integers(3, 6)), 14, friction_edges=12))
               for _ in range(61)]  # fmt: skip
@@ -119,3 +120,5 @@ def test_a_small_group_compiles_one_chunk_size_and_one_solve_for_both_kinds():
     assert not any(split for _, _, split in batches)
     (key,) = group(scenes)
     assert split_kinds(key, scenes * 100)
+    monkeypatch.setattr(_scene, "_compilation_cache_configured", lambda: True)
+    assert split_kinds(key, scenes)
