@@ -28,6 +28,7 @@ from ._grasp import (
     scales,
     sizes,
 )
+from ._contacts import kinds_apart
 from ._linalg import rank
 from ._lp import INFEASIBLE, OPTIMAL, simplex_directions
 from ._scene import SceneBatch
@@ -165,7 +166,7 @@ def analyse_batch_impl(
     # by the dual simplex method (``afc_jax._lp.simplex_directions``).
     R1, R2 = kind_rows(batch)
     solve = functools.partial(simplex_directions, chunk=lp_chunk, careful=careful)
-    if split_kinds and min(R1, R2) <= 0.75 * max(R1, R2):
+    if split_kinds and kinds_apart(R1, R2):
         st1, v1, it1 = solve(G[:, :M, :R1].reshape(-1, R1, N), t[:, :M, :, :R1].reshape(-1, nd, R1))
         st2, v2, it2 = solve(G[:, M, :R2], t[:, M, :, :R2])
     else:

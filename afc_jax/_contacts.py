@@ -27,6 +27,12 @@ def program_shape(dim: int, h: int, m: int, n: int, r: int) -> tuple[int, int, i
     return q, max(q + c * r, q * m), (n + r) * h
 
 
+def kinds_apart(R1: int, R2: int) -> bool:
+    """Whether first- and second-kind programs of R1 and R2 rows (q + c C and q M) are worth solving by two
+    LP calls, each at its own row count: where padding the smaller to the larger would add a third or more."""
+    return min(R1, R2) <= 0.75 * max(R1, R2)
+
+
 def perp(r: Float[Array, 2]) -> Float[Array, 2]:
     """Rotate a 2D vector by +90 degrees: (-r_y, r_x)."""
     return jnp.stack([-r[1], r[0]])

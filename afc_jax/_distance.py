@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ._afc import kind_rows, lp_programs
+from ._contacts import kinds_apart
 from ._grasp import normalise
 from ._linalg import solve
 from ._lp import OPTIMAL, simplex_directions
@@ -182,7 +183,7 @@ def distance(
 
     if need is not None:  # a zero right-hand side: D_k = 0, solved at once
         t = t * jnp.concatenate([need[0], need[1][:, None]], axis=1)[..., None].astype(t.dtype)
-    if split_kinds and min(R1, R2) <= 0.75 * max(R1, R2):  # as the analysis: apart where padding costs
+    if split_kinds and kinds_apart(R1, R2):  # as the analysis: apart where padding costs
         d1, s1 = solve_kind(G[:, :M], t[:, :M], R1)
         d2, s2 = solve_kind(G[:, M:], t[:, M:], R2)
     else:  # padded rows are 0 = 0: their slacks stay at 0 and cost nothing

@@ -21,7 +21,7 @@ import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
 from ._auto_contacts import auto_contacts, scene_size
-from ._contacts import model_sizes, program_shape
+from ._contacts import kinds_apart, model_sizes, program_shape
 from ._shapes import ROUND, object_mass, parse_shape, round_shape
 from ._validate import (  # noqa: F401  (SceneError and the limits are re-exported)
     MAX_MAGNITUDE,
@@ -460,7 +460,12 @@ def solve_seconds(key: tuple) -> float:
     programs, each about R pivots over an (R + 2) x (N + 1) tableau."""
     dim, h, M, F, C = key
     q, R, N = program_shape(dim, h, M, F, C)
-    return SECONDS_PER_WORK * (M + 1) * 2 * q * (R + 2) * (max(1, N) + 1) * R
+    return SECONDS_PER_WORK * (M + 1) * 2 * q * _pivot_work(R, N)
+
+
+def _pivot_work(R: int, N: int) -> int:
+    """solve_seconds' model of one program: about R pivots over an (R + 2) x (N + 1) tableau."""
+    return (R + 2) * (max(1, N) + 1) * R
 
 
 SPLIT_COMPILE_SECONDS = 2.0  # measured: what solving the two kinds apart adds to a 3D shape's compilation
@@ -481,11 +486,11 @@ def split_kinds(key: tuple, scenes: Sequence[Scene]) -> bool:
     q, c, _ = model_sizes(dim, h)
     _, R, N = program_shape(dim, h, M, F, C)
     R1, R2 = q + c * C, q * M
-    if min(R1, R2) > 0.75 * R:  # solved in one call anyway
+    if not kinds_apart(R1, R2):  # solved in one call anyway
         return True
     saved = 0.0 if _compilation_cache_configured() else SPLIT_COMPILE_SECONDS
-    work = lambda rows: (R + 2) * (max(1, N) + 1) * R - (rows + 2) * (max(1, N) + 1) * rows  # noqa: E731
-    extra = SECONDS_PER_WORK * 2 * q * (work(R1) * sum(s.m for s in scenes) + work(R2) * len(scenes))
+    padding = lambda rows: _pivot_work(R, N) - _pivot_work(rows, N)  # noqa: E731  (what padding rows adds)
+    extra = SECONDS_PER_WORK * 2 * q * (padding(R1) * sum(s.m for s in scenes) + padding(R2) * len(scenes))
     return extra > saved
 
 
