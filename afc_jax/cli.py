@@ -455,5 +455,26 @@ def main(argv=None) -> int:
         return 141  # 128 + SIGPIPE, as a shell reports a command ended by a closed pipe
 
 
+def run() -> None:
+    """The ``afc-jax`` console script: :func:`main`, then a quick exit. Once every output is written and
+    flushed (files are closed by the commands, worker threads joined, Dask clients closed) and the exit
+    handlers have run, the process ends without tearing the interpreter down: freeing XLA's compiled
+    programs and a last garbage collection took about 0.45 s of a 4.5 s ``check`` of 2,555 3D scenes on
+    a 2-core machine, with nothing left to do. ``main`` itself (for callers in Python) returns normally."""
+    import atexit
+    import logging
+    import os
+
+    rc = main()
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (BrokenPipeError, ValueError):  # the reader went away, or a stream was closed: nothing to flush
+        rc = rc or 141
+    logging.shutdown()
+    atexit._run_exitfuncs()  # what a normal exit would run (JAX's and Dask's handlers), then no teardown
+    os._exit(rc)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()

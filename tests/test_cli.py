@@ -49,6 +49,32 @@ def test_bundled_batch_with_errors(capsys):
     assert sum("error" in o for o in out) == 3 and len(out) == len(lines) == len(EXPECTED) + 3
 
 
+def test_console_script_quick_exit_keeps_every_output(tmp_path):
+    """The console script ends without interpreter teardown (``afc_jax.cli.run``): what it printed to a
+    pipe, the exit status of a batch with bad scenes, the compilation cache it filled and a sweep's files
+    must all be there afterwards."""
+    cache = tmp_path / "cache"
+    env = dict(os.environ, AFC_JAX_CACHE_DIR=str(cache))
+    exe = [sys.executable, "-m", "afc_jax.cli"]
+    batch = ROOT / "examples" / "batch_with_errors.jsonl"
+    p = subprocess.run(exe + ["check", "--json", str(batch)], capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 1, p.stderr  # bad scenes reported, the others answered
+    out = [json.loads(line) for line in p.stdout.splitlines()]
+    assert len(out) == len(batch.read_text().splitlines()) and sum("error" in o for o in out) == 3
+    assert any(cache.iterdir())  # the compiled programs were written before the process ended
+    spec = {
+        "scene": json.loads((ROOT / "examples" / "line4_two_fingers.json").read_text()),
+        "axes": [{"name": "a", "kind": "finger_angle", "finger": 0, "values": {"start": 0, "stop": 360, "num": 24}}],
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    sweep = exe + ["sweep", str(tmp_path / "spec.json"), "--out", str(tmp_path / "out"), "--quiet", "--samples", "0"]
+    for resumed in (0, 24):
+        p = subprocess.run(sweep, capture_output=True, text=True, env=env, timeout=300)
+        assert p.returncode == 0, p.stderr
+        summary = json.loads((tmp_path / "out" / "sweep.json").read_text())
+        assert summary["placements"] == 24 and summary["resumed_from_disk"] == resumed
+
+
 def test_console_script_runs():
     env = dict(os.environ, AFC_JAX_CACHE_DIR="")
     exe = [sys.executable, "-m", "afc_jax.cli"]
