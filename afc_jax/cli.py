@@ -459,8 +459,9 @@ def run() -> None:
     """The ``afc-jax`` console script: :func:`main`, then a quick exit. Once every output is written and
     flushed (files are closed by the commands, worker threads joined, Dask clients closed) and the exit
     handlers have run, the process ends without tearing the interpreter down: freeing XLA's compiled
-    programs and a last garbage collection took about 0.45 s of a 4.5 s ``check`` of 2,555 3D scenes on
-    a 2-core machine, with nothing left to do. ``main`` itself (for callers in Python) returns normally."""
+    programs and a last garbage collection took 0.50-0.57 s after a 4.5 s ``check`` of 2,555 3D scenes
+    on a 2-core machine (0.05-0.06 s now), with nothing left to do. ``main`` itself (for callers in
+    Python) returns normally."""
     import atexit
     import logging
     import os
