@@ -78,13 +78,31 @@ IMPORT_NAME = {"jax": "jax", "numpy": "numpy", "matplotlib": "matplotlib", "equi
                "flatbuffers": "flatbuffers"}
 
 
+CONSTRAINTS = {"ml_dtypes": "jax"}  # declared only to exclude a release of a dependency of the named package
+
+
+def test_constraints_only_exclude_releases_of_a_dependency_of_a_dependency():
+    """A package declared but not imported must be a requirement of the package named in CONSTRAINTS, and
+    its specifier may only exclude releases (``!=``): it narrows what pip picks, never widens or pins it."""
+    import importlib.metadata as md
+
+    meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    for dep in meta["dependencies"]:
+        name = re.split(r"[<>=!\[ ]", dep)[0]
+        if name in CONSTRAINTS:
+            spec = dep[len(name):].replace(" ", "")
+            assert spec and all(part.startswith("!=") for part in spec.split(",")), dep
+            required = [re.split(r"[<>=!\[ ;(]", r)[0].replace("-", "_") for r in md.requires(CONSTRAINTS[name])]
+            assert name in required, f"{name} is no longer a requirement of {CONSTRAINTS[name]}"
+
+
 def test_every_dependency_is_imported():
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    declared = [re.split(r"[<>=\[ ]", d)[0] for d in meta["dependencies"]]
-    declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["mujoco"]]
-    declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["cluster"]]
-    declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["shapes"]]
-    declared += [re.split(r"[<>=\[ ]", d)[0] for d in meta["optional-dependencies"]["sampling"]]
+    declared = [re.split(r"[<>=!\[ ]", d)[0] for d in meta["dependencies"]]
+    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["mujoco"]]
+    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["cluster"]]
+    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["shapes"]]
+    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["sampling"]]
     used = set()
     for p in PKG.rglob("*.py"):
         for node in ast.walk(ast.parse(p.read_text())):
@@ -92,7 +110,7 @@ def test_every_dependency_is_imported():
                 used |= {a.name.split(".")[0] for a in node.names}
             elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
                 used.add(node.module.split(".")[0])
-    missing = [d for d in declared if IMPORT_NAME[d] not in used]
+    missing = [d for d in declared if d not in CONSTRAINTS and IMPORT_NAME[d] not in used]
     assert missing == []
     assert "jaxopt" not in declared
 
