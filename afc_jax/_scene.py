@@ -494,11 +494,6 @@ def split_kinds(key: tuple, scenes: Sequence[Scene]) -> bool:
     return extra > saved
 
 
-def exact_key(s: Scene) -> tuple:
-    """A scene's own bucketed shape ``(dim, edges, M, F, C)`` (:func:`bucket_size` of m, n, r)."""
-    return (s.dim, s.edges_per_contact, bucket_size(s.m), bucket_size(s.n), bucket_size(s.r))
-
-
 def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:
     """Group scene indices by padded shape key ``(dim, edges, M, F, C)``.
 
@@ -512,7 +507,8 @@ def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[
     """
     exact: dict[tuple, list[int]] = {}
     for k, s in enumerate(scenes):
-        exact.setdefault(exact_key(s), []).append(k)
+        key = (s.dim, s.edges_per_contact, bucket_size(s.m), bucket_size(s.n), bucket_size(s.r))
+        exact.setdefault(key, []).append(k)
     if len(scenes) < min_group:
         out: dict[tuple, list[int]] = {}
         heads: dict[tuple, list[tuple]] = {}

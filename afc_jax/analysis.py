@@ -7,9 +7,7 @@ Scenes are grouped by bucketed shape (``_scene.group``), padded, and sent throug
 from __future__ import annotations
 
 import math
-from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import numpy as np
@@ -21,7 +19,7 @@ from ._distance import distance
 from ._contacts import model_sizes
 from ._driver import solve_with_careful_rerun
 from ._lp import OPTIMAL, Status, unfinished
-from ._scene import Scene, SceneError, exact_key, group, pack, parse_scene, program_bytes, split_kinds
+from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes, split_kinds
 
 CHUNK_SCENES = 4096
 _analyse_job = ShapeCache(analyse_batch_impl, "analyse", exportable=True)
@@ -97,12 +95,6 @@ class Analyser:
     of at most ``chunk_scenes`` (``_batches``), ``threads`` chunks at a time. Scenes with a
     program that ended ``MAX_ITER`` or ``NUMERICAL`` are regrouped and run again with the LP engine's
     careful settings (``afc_jax._driver``); what is still undecided then is reported as undecided.
-
-    With ``stream`` (a number of scenes), a bucketed shape (``_scene.exact_key``) that has gathered that
-    many scenes is solved at once, in a worker thread, while the caller goes on reading and adding
-    scenes: a large file's parsing (pure Python) then overlaps its solving (XLA, outside the GIL). The
-    rest of such a shape is padded to the same batch at ``finish`` (one program per shape); the other
-    scenes are grouped as without ``stream``. The rows are the same either way.
     """
 
     def __init__(
@@ -113,91 +105,19 @@ class Analyser:
         details: bool = True,
         distances: bool = True,
         threads: int | None = None,
-        stream: int | None = None,
     ):
         if threads is not None and (type(threads) is not int or threads < 1):
             raise ValueError(f"threads: must be a positive integer, got {threads!r}")
-        if stream is not None and (type(stream) is not int or stream < 1):
-            raise ValueError(f"stream: must be a positive integer (scenes per early batch) or None, got {stream!r}")
         self.threads = host_threads() if threads is None else threads
         self.details = details
         self.distances = distances
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
-        self.stream = stream
-        self._pending: dict[tuple, list[int]] = {}  # streamed: scenes of each shape not yet sent
-        self._sizes: dict[tuple, int] = {}  # streamed: the batch size of each shape
-        self._streamed: dict[tuple, bool] = {}  # shapes sent early -> whether they solve their kinds apart
-        self._futures: deque = deque()
-        self._early: dict[int, dict] = {}  # first-pass rows of the scenes solved early
-        self._pool: ThreadPoolExecutor | None = None
 
     def add(self, scene: Scene) -> int:
         self.scenes.append(scene)
-        k = len(self.scenes) - 1
-        if self.stream is not None:
-            key = exact_key(scene)
-            pending = self._pending.setdefault(key, [])
-            pending.append(k)
-            size = self._sizes.get(key)
-            if size is None:
-                size = self._sizes[key] = self._stream_size(key)
-            if len(pending) >= size:
-                self._send(key)
-        return k
-
-    def _stream_size(self, key: tuple) -> int:
-        dim, h, M, F, C = key
-        per = program_bytes(dim, M, F, C, h)
-        return max(1, min(self.stream, self.chunk_scenes, BATCH_BYTES // max(per, 1)))
-
-    @float64
-    def _send(self, key: tuple) -> None:
-        """Solve the pending scenes of shape ``key`` now, in the pool (padded to the shape's batch size)."""
-        part = self._pending.pop(key)
-        if key not in self._streamed:  # fixed by the first batch: one program per shape
-            self._streamed[key] = split_kinds(key, [self.scenes[k] for k in part])
-        size, split = self._sizes[key], self._streamed[key]
-        _, _, M, F, C = key
-        chunk = [self.scenes[j] for j in part]
-        batch = pack(chunk + [chunk[0]] * (size - len(part)), M=M, F=F, C=C)
-        _analyse_job.prepare(batch, careful=False, split_kinds=split)  # compiled or loaded here, once a shape
-        if self._pool is None:
-            # one thread fewer than ``finish`` uses: the caller's thread is busy reading scenes meanwhile
-            self._pool = ThreadPoolExecutor(max(1, self.threads - 1), thread_name_prefix="afc-jax-stream")
-
-        def solve():
-            with jax.enable_x64(True):
-                return jax.device_get(_analyse_job(batch, careful=False, split_kinds=split))
-
-        self._futures.append((part, self._pool.submit(solve)))
-        while len(self._futures) > self.threads + 1:  # a bounded window: rows are taken as they come
-            self._take()
-
-    def _take(self) -> None:
-        part, fut = self._futures.popleft()
-        for k, row in zip(part, _rows(fut.result(), part, self.scenes, self.details)):
-            self._early[k] = row
-        if self.progress is not None:
-            self.progress(len(part))
-
-    def _first_pass(self, idx: np.ndarray, careful: bool) -> list[dict]:
-        """``_solve``, with the rows of the scenes solved early (``stream``) taken from their batches."""
-        if careful or not self._streamed:
-            return self._solve(idx, careful)
-        try:
-            for key in [k for k in self._pending if k in self._streamed]:
-                self._send(key)  # the rest of a streamed shape: its program is loaded already
-            while self._futures:
-                self._take()
-        finally:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool, self._futures = None, deque()
-        early, self._early = self._early, {}
-        rest = np.array([int(k) for k in idx if int(k) not in early], dtype=int)
-        rows = iter(self._solve(rest, False) if len(rest) else [])
-        return [early[int(k)] if int(k) in early else next(rows) for k in idx]
+        return len(self.scenes) - 1
 
     def _batches(self, idx: list[int]):
         """``(part, batch, split)`` for ``scenes[idx]``: grouped by padded shape (``_scene.group``), each
@@ -277,7 +197,7 @@ class Analyser:
 
     @float64
     def finish(self) -> list[dict]:
-        out = solve_with_careful_rerun(self._first_pass, len(self.scenes), lambda rows: [r["undecided"] for r in rows])
+        out = solve_with_careful_rerun(self._solve, len(self.scenes), lambda rows: [r["undecided"] for r in rows])
         if self.distances:
             self._distances(out)
         for row in out:

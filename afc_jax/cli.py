@@ -37,7 +37,6 @@ def table_header(width: int) -> str:
     return f"{'scene':<{width}} dim  m   n   r  1st  objects   Q_first  2nd   Q_second  rkB rkO  2nd-kind counts"
 
 
-STREAM_SCENES = 2048  # `check`: a shape with this many scenes read is solved while the file is still read
 THREADS_HELP = "chunks solved side by side (default: the CPU cores, up to 8; 1 on a GPU)"
 
 
@@ -54,11 +53,7 @@ def cmd_check(args) -> int:
 
         bar = tqdm(unit="scene", file=sys.stderr, desc="afc-jax check", delay=1.0)
     analyser = Analyser(
-        progress=bar.update if bar else None,
-        details=args.details,
-        distances=not args.no_distance,
-        threads=args.threads,
-        stream=STREAM_SCENES,  # a large file is solved while it is still being read
+        progress=bar.update if bar else None, details=args.details, distances=not args.no_distance, threads=args.threads
     )
     records, file_errors = [], []
     for path in args.files:
