@@ -87,6 +87,7 @@ def test_constraints_only_exclude_releases_of_a_dependency_of_a_dependency():
     import importlib.metadata as md
 
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert set(CONSTRAINTS) <= {re.split(r"[<>=!\[ ]", d)[0] for d in meta["dependencies"]}
     for dep in meta["dependencies"]:
         name = re.split(r"[<>=!\[ ]", dep)[0]
         if name in CONSTRAINTS:
