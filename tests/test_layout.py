@@ -78,6 +78,11 @@ IMPORT_NAME = {"jax": "jax", "numpy": "numpy", "matplotlib": "matplotlib", "equi
                "flatbuffers": "flatbuffers"}
 
 
+def _name(requirement: str) -> str:
+    """The distribution name of a requirement string (``"numpy>=1.26"`` -> ``"numpy"``)."""
+    return re.split(r"[<>=!\[ ;(]", requirement)[0]
+
+
 CONSTRAINTS = {"ml_dtypes": "jax"}  # declared only to exclude a release of a dependency of the named package
 
 
@@ -87,23 +92,20 @@ def test_constraints_only_exclude_releases_of_a_dependency_of_a_dependency():
     import importlib.metadata as md
 
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    assert set(CONSTRAINTS) <= {re.split(r"[<>=!\[ ]", d)[0] for d in meta["dependencies"]}
+    assert set(CONSTRAINTS) <= {_name(d) for d in meta["dependencies"]}
     for dep in meta["dependencies"]:
-        name = re.split(r"[<>=!\[ ]", dep)[0]
+        name = _name(dep)
         if name in CONSTRAINTS:
             spec = dep[len(name):].replace(" ", "")
             assert spec and all(part.startswith("!=") for part in spec.split(",")), dep
-            required = [re.split(r"[<>=!\[ ;(]", r)[0].replace("-", "_") for r in md.requires(CONSTRAINTS[name])]
+            required = [_name(r).replace("-", "_") for r in md.requires(CONSTRAINTS[name])]
             assert name in required, f"{name} is no longer a requirement of {CONSTRAINTS[name]}"
 
 
 def test_every_dependency_is_imported():
     meta = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
-    declared = [re.split(r"[<>=!\[ ]", d)[0] for d in meta["dependencies"]]
-    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["mujoco"]]
-    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["cluster"]]
-    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["shapes"]]
-    declared += [re.split(r"[<>=!\[ ]", d)[0] for d in meta["optional-dependencies"]["sampling"]]
+    extras = [meta["optional-dependencies"][k] for k in ("mujoco", "cluster", "shapes", "sampling")]
+    declared = [_name(d) for d in meta["dependencies"] + [d for extra in extras for d in extra]]
     used = set()
     for p in PKG.rglob("*.py"):
         for node in ast.walk(ast.parse(p.read_text())):
