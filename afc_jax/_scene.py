@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import itertools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -126,8 +127,8 @@ def _inertia(x, dim: int, where: str) -> np.ndarray | float:
         raise SceneError(where, "in 3D must be a 3x3 matrix or its diagonal (3 numbers), got a scalar")
     x = _list(x, where)
     if len(x) == 3 and all(_is_number(v) for v in x):
-        diag = [_number(v, f"{where}[{k}]", positive=True) for k, v in enumerate(x)]
-        return np.diag(diag)
+        a, b, c = (_number(v, f"{where}[{k}]", positive=True) for k, v in enumerate(x))
+        return np.array([[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]])
     if len(x) != 3:
         raise SceneError(where, f"in 3D must be a 3x3 matrix or its diagonal (3 numbers), got {len(x)} entries")
     H = np.array([_vector(row, 3, f"{where}[{k}]") for k, row in enumerate(x)])
@@ -166,9 +167,9 @@ MAX_OFFSET = 1e10  # how far from the origin, in the scene's own size, a point m
 def _check_resolution(dim, pos, mass, iner, groups) -> None:
     """Refuse a scene so far from the origin, for its size, that float64 cannot resolve its levers (a point
     1e50 away from the origin with parts 1 across has no lever left at all)."""
-    J = [float(x) if dim == 2 else float(np.trace(x)) / 2 for x in iner]
+    J = [float(x) if dim == 2 else float(x[0, 0] + x[1, 1] + x[2, 2]) / 2 for x in iner]
     low = math.sqrt(sum(J) / sum(mass))  # L >= this: a cheap test first, the exact one only when it fails
-    biggest = max(max(map(abs, v)) for v in [*pos, *(p for _, pts, _ in groups for p in pts)])
+    biggest = max(map(abs, itertools.chain.from_iterable([*pos, *(p for _, pts, _ in groups for p in pts)])))
     if biggest <= MAX_OFFSET * low:
         return
     P = np.asarray(pos, float).reshape(-1, dim)

@@ -68,16 +68,13 @@ def _check_keys(d: dict, allowed: tuple[str, ...], where: str) -> None:
             raise SceneError(f"{where}.{key}" if where else str(key), f"unknown field{hint}")
 
 
-_NUM = (float, int)
-
-
 def _vector(x, d: int, where: str, suffix: str = "") -> list:
-    if type(x) is list and len(x) == d:  # fast path: plain finite numbers
-        try:
-            if all(type(c) in _NUM for c in x) and math.isfinite(math.fsum(x)) and max(map(abs, x)) <= MAX_MAGNITUDE:
-                return x
-        except (OverflowError, ValueError):  # fsum of inf and -inf raises ValueError
-            pass
+    if type(x) is list and len(x) == d:  # fast path: plain numbers within range (NaN and inf fail the test)
+        for c in x:
+            if not ((type(c) is float or type(c) is int) and -MAX_MAGNITUDE <= c <= MAX_MAGNITUDE):
+                break
+        else:
+            return x
     where = where + suffix
     if not isinstance(x, (list, tuple)):
         raise SceneError(where, f"must be a list of {d} numbers, got {_show(x)}")

@@ -41,6 +41,8 @@ THREADS_HELP = "chunks solved side by side (default: the CPU cores, up to 8; 1 o
 
 
 def cmd_check(args) -> int:
+    import gc
+
     from .analysis import Analyser, report
     from .io import FileError, dumps, read_records
 
@@ -56,15 +58,19 @@ def cmd_check(args) -> int:
         progress=bar.update if bar else None, details=args.details, distances=not args.no_distance, threads=args.threads
     )
     records, file_errors = [], []
-    for path in args.files:
-        try:
-            for rec in read_records(path):
-                records.append(rec)
-                if rec.scene is not None:
-                    analyser.add(rec.scene)
-        except FileError as e:
-            file_errors.append(str(e))
-            print(f"afc-jax: {e}", file=sys.stderr)
+    gc.disable()  # reading makes no cycles; the collector cost 10% of it (20,000 scenes, jax imported)
+    try:
+        for path in args.files:
+            try:
+                for rec in read_records(path):
+                    records.append(rec)
+                    if rec.scene is not None:
+                        analyser.add(rec.scene)
+            except FileError as e:
+                file_errors.append(str(e))
+                print(f"afc-jax: {e}", file=sys.stderr)
+    finally:
+        gc.enable()
     try:
         rows = iter(analyser.finish())
     finally:

@@ -51,7 +51,14 @@ def absolute_files(scene, base_dir: str | Path):
     return {**scene, "objects": out}
 
 
-def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, lineno: int = 1) -> Record:
+def _base_dir(file: str) -> Path | None:
+    """The folder a scene file's relative mesh paths are read from (None for standard input)."""
+    return Path(file).parent if file != "<stdin>" else None
+
+
+def _parse(
+    file: str, index: int, text: str | None, obj=None, keep_raw=False, lineno: int = 1, base: Path | None = None
+) -> Record:
     try:
         if obj is None:
             obj = orjson.loads(text)
@@ -65,7 +72,6 @@ def _parse(file: str, index: int, text: str | None, obj=None, keep_raw=False, li
         except ValueError as e:
             return Record(file, index, error=f"scene {index}: malformed JSON: {e}")
     try:
-        base = Path(file).parent if file != "<stdin>" else None
         return Record(file, index, scene=parse_scene(obj, base), raw=obj if keep_raw else None)
     except SceneError as e:
         return Record(file, index, error=f"scene {index}: {e}", raw=obj if keep_raw else None)
@@ -108,11 +114,12 @@ def read_records(path: str | Path, *, keep_raw: bool = False) -> Iterator[Record
     :class:`FileError` if the file cannot be read.
     """
     name, text, jsonl = _read_text(path)
+    base = _base_dir(name)
     if jsonl:
         k = 0
         for lineno, line in enumerate(text.splitlines(), start=1):
             if line.strip():
-                yield _parse(name, k, line, keep_raw=keep_raw, lineno=lineno)
+                yield _parse(name, k, line, keep_raw=keep_raw, lineno=lineno, base=base)
                 k += 1
         return
     try:
@@ -121,7 +128,7 @@ def read_records(path: str | Path, *, keep_raw: bool = False) -> Iterator[Record
         raise FileError(f"{name}: malformed JSON: {e.msg} (line {e.lineno}, column {e.colno})") from e
     items = obj if isinstance(obj, list) else [obj]
     for k, item in enumerate(items):
-        yield _parse(name, k, None, obj=item, keep_raw=keep_raw)
+        yield _parse(name, k, None, obj=item, keep_raw=keep_raw, base=base)
 
 
 def load_scenes(path: str | Path) -> list[Scene]:

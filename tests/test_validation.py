@@ -38,6 +38,15 @@ CASES = [
     (GOOD2, ["object_contacts", 0, "normal"], [0, 0], "object_contacts[0].normal", "zero vector"),
     (GOOD2, ["fingers", 2, "mu"], -0.1, "fingers[2].mu", ">= 0"),
     (GOOD2, ["object_contacts", 1, "mu"], -1, "object_contacts[1].mu", ">= 0"),
+    # the fast path of a vector's check lets none of these through (each component, not just the first)
+    (GOOD2, ["fingers", 0, "point"], [0.0, float("nan")], "fingers[0].point[1]", "finite"),
+    (GOOD2, ["objects", 1, "position"], [float("inf"), 0.0], "objects[1].position[0]", "finite"),
+    (GOOD2, ["object_contacts", 0, "point"], [0.0, -float("inf")], "object_contacts[0].point[1]", "finite"),
+    (GOOD2, ["fingers", 0, "point"], [True, 0.0], "fingers[0].point[0]", "number"),
+    (GOOD2, ["fingers", 0, "point"], [0.0, 1e101], "fingers[0].point[1]", "magnitude"),
+    (GOOD2, ["fingers", 0, "point"], [10**200, 0.0], "fingers[0].point[0]", "magnitude"),
+    (GOOD2, ["objects", 0, "position"], [0.0, "1"], "objects[0].position[1]", "number"),
+    (GOOD2, ["fingers", 2, "normal"], [0.0, float("nan")], "fingers[2].normal[1]", "finite"),
     (GOOD2, ["fingers", 0, "object"], 3, "fingers[0].object", "out of range"),
     (GOOD2, ["fingers", 0, "object"], -1, "fingers[0].object", "out of range"),
     (GOOD2, ["object_contacts", 0, "objects"], [0, 7], "object_contacts[0].objects[1]", "out of range"),
@@ -56,6 +65,7 @@ CASES = [
     (GOOD3, ["objects", 0, "inertia"], [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]], "objects[0].inertia", "symmetric"),
     (GOOD3, ["objects", 0, "inertia"], [1.0, 1.0, 0.0], "objects[0].inertia[2]", "positive"),
     (GOOD3, ["objects", 0, "inertia"], 1.0, "objects[0].inertia", "3x3"),
+    (GOOD3, ["objects", 0, "inertia"], [1.0, float("nan"), 1.0], "objects[0].inertia[1]", "finite"),
     (GOOD3, ["friction_edges"], 2, "friction_edges", ">= 3"),
     (GOOD3, ["fingers", 0, "normal"], [0, 0], "fingers[0].normal", "3 components"),
 ]
