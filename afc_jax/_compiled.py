@@ -14,9 +14,13 @@ Where a process owns its JAX set-up (the CLI, sweep tasks on Dask workers: :func
 a job marked ``exportable`` also keeps each shape's traced program on disk (``jax.export``, StableHLO):
 a later process loads it in about 0.2 s instead of tracing and lowering the job again (about 1 s for one
 shape of the analysis, 0.6 s for its distances), and the persistent compilation cache then serves the
-compiled code. A stored program is named by a digest of everything it depends on: afc_jax's source
-files, the jax and jaxlib versions, the backend, the job, its static arguments, the argument shapes and
-dtypes and the 64-bit setting; a file that does not load is ignored and written again.
+compiled code. Where XLA compiled a shape in this process, its executable is kept too (``*.xla``): a
+later process loads that in 0.3-0.45 s instead of 0.55-0.85 s for the program, its lowering and the
+persistent cache's executable (3D shape of the analysis). A stored program is named by a digest of
+everything it depends on: afc_jax's source files, the jax and jaxlib versions, the backend, the job, its
+static arguments, the argument shapes and dtypes and the 64-bit setting (an executable also by the CPU's
+model and flags and ``XLA_FLAGS``); a file that does not load is ignored and written again. Like JAX's own
+cache, the folder must be writable by its user only: loading an executable unpickles it.
 
 The public jitted functions (:func:`afc_jax.analyse_batch`, :func:`afc_jax.quality`, ...) are ordinary
 ``jax.jit`` functions: inside a user's own program, the user's JAX caches apply.
@@ -74,7 +78,7 @@ def _prune(store: Path, days: float = 30.0) -> None:
     """Remove stored programs not used for ``days`` (those of earlier afc-jax versions, shapes no longer
     analysed); each load marks its file as used."""
     limit = time.time() - days * 86400
-    for p in store.glob("*.jaxexp"):
+    for p in [*store.glob("*.jaxexp"), *store.glob("*.xla")]:
         try:
             if p.stat().st_mtime < limit:
                 p.unlink()
@@ -159,22 +163,96 @@ def _export(fn, static: dict, tree, leaves):
         return None
 
 
-def _entry_of(recipe: dict, exported, leaves) -> Callable:
-    call = jax.jit(exported.call).lower(*leaves).compile()  # compiled (or loaded) here, not at the first run
+@functools.cache
+def _machine_tag() -> str:
+    """What a compiled executable depends on beyond its program: the backend's version, the CPU (model and
+    instruction-set flags: code for one CPU may not run on another sharing the cache folder) and XLA_FLAGS."""
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = "".join(sorted({line for line in f if line.startswith(("model name", "flags"))}))
+    except OSError:
+        import platform
+
+        cpu = platform.processor() + platform.machine()
+    client = jax.devices()[0].client
+    return repr((client.platform, client.platform_version, cpu, os.environ.get("XLA_FLAGS", "")))
+
+
+def _compile(exported, leaves):
+    """``exported.call`` compiled for ``leaves``, and whether XLA compiled it here (False where JAX's
+    persistent cache served it: such an executable cannot be serialised again, see ``_keep_executable``)."""
+    from jax import monitoring
+
+    hits = []
+
+    def listen(event, **_):
+        if event == "/jax/compilation_cache/cache_hits":
+            hits.append(event)
+
+    monitoring.register_event_listener(listen)
+    try:
+        call = jax.jit(exported.call).lower(*leaves).compile()  # compiled (or loaded) here, not at the first run
+    finally:
+        monitoring.unregister_event_listener(listen)
+    return call, not hits
+
+
+def _keep_executable(path: Path, recipe: dict, call) -> None:
+    """Write the compiled executable ``call`` to ``path`` (pickled by ``jax.experimental.serialize_executable``,
+    zlib-compressed). Only for executables XLA compiled in this process: with jax 0.10, one serialised after
+    the persistent cache served it loaded, then failed at its first run ("Function ... not found")."""
+    import pickle
+    import zlib
+
+    from jax.experimental import serialize_executable
+
+    try:
+        blob = zlib.compress(pickle.dumps(serialize_executable.serialize(call)), 1)
+    except Exception:  # not serialisable here: used, not kept
+        return
+    _write(path, recipe, blob)
+
+
+def _load_executable(path: Path) -> Callable | None:
+    """The entry of a stored executable (``_keep_executable``), or None where there is none or it does not
+    load (it is then removed, and made again from the program)."""
+    import pickle
+    import zlib
+
+    from jax.experimental import serialize_executable
+
+    got = _read(path)
+    if got is None:
+        return None
+    recipe, blob = got
+    try:
+        call = serialize_executable.deserialize_and_load(*pickle.loads(zlib.decompress(blob)))
+    except Exception:
+        path.unlink(missing_ok=True)
+        return None
+    try:
+        os.utime(path)  # used: kept by _prune
+    except OSError:
+        pass
     return lambda xs: _rebuild(recipe, call(*xs))
 
 
-def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None:
-    """The entry of one shape from the store: its traced program (``path``), else traced now and written;
-    None where it cannot be exported. (Compiled executables are not stored: with jax 0.10, one serialised
-    after the persistent cache served it lacked kernels when loaded again, "Function ... not found".)"""
+def _stored_entry(fn, static: dict, tree, leaves, path: Path, exe: Path) -> Callable | None:
+    """The entry of one shape from the store: its compiled executable (``exe``: about 0.3 s less to load
+    than the program, which is lowered again and its executable read from the persistent cache), else its
+    traced program (``path``), else traced now and written; None where it cannot be exported."""
     from jax import export
 
+    entry = _load_executable(exe)
+    if entry is not None:
+        return entry
+    exported = None
     got = _read(path)
     if got is not None:
         recipe, blob = got
         try:
-            entry = _entry_of(recipe, export.deserialize(bytearray(blob)), leaves)
+            exported = export.deserialize(bytearray(blob))
         except Exception:  # a stored program that no longer loads: traced again
             pass
         else:
@@ -182,16 +260,19 @@ def _stored_entry(fn, static: dict, tree, leaves, path: Path) -> Callable | None
                 os.utime(path)  # used: kept by _prune
             except OSError:
                 pass
-            return entry
-    got = _export(fn, static, tree, leaves)
-    if got is None:
-        return None
-    recipe, exported = got
-    try:
-        _write(path, recipe, bytes(exported.serialize()))
-    except Exception:  # not serialisable here: used, not kept
-        pass
-    return _entry_of(recipe, exported, leaves)
+    if exported is None:
+        got = _export(fn, static, tree, leaves)
+        if got is None:
+            return None
+        recipe, exported = got
+        try:
+            _write(path, recipe, bytes(exported.serialize()))
+        except Exception:  # not serialisable here: used, not kept
+            pass
+    call, fresh = _compile(exported, leaves)
+    if fresh:
+        _keep_executable(exe, recipe, call)
+    return lambda xs: _rebuild(recipe, call(*xs))
 
 
 def _leaf_key(x):
@@ -249,8 +330,10 @@ class ShapeCache:
         if self.exportable and store is not None:
             text = repr((key, jax.__version__, jax.lib.__version__, jax.default_backend(), _source_digest()))
             if " at 0x" not in text:  # every part of the name is stable across processes
-                name = f"{self.name.replace(' ', '_')}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
-                entry = _stored_entry(self.fn, static, tree, leaves, store / name)
+                stem = self.name.replace(" ", "_")
+                name = f"{stem}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
+                exe = f"{stem}-{hashlib.sha256((text + _machine_tag()).encode()).hexdigest()[:32]}.xla"
+                entry = _stored_entry(self.fn, static, tree, leaves, store / name, store / exe)
                 if entry is not None:
                     return entry
         jitted = jax.jit(functools.partial(self.fn, **static))

@@ -76,6 +76,23 @@ def test_stored_programs_are_loaded_instead_of_traced_and_give_the_same_answers(
     assert _run_store(tmp_path, "no-tracing", files) == first  # written anew
 
 
+def test_executables_are_kept_only_where_xla_compiled_them(tmp_path):
+    """The store also keeps each shape's compiled executable (``*.xla``): a later process loads it without
+    the program. One that JAX's persistent cache served is not kept (it would fail at its first run)."""
+    files = [str(ROOT / "examples" / "paper_case3.json")]
+    store = tmp_path / "programs"
+    first = _run_store(tmp_path, "trace", files)
+    exes = sorted(store.glob("*.xla"))
+    assert exes, sorted(store.iterdir())
+    for p in store.glob("*.jaxexp"):
+        p.unlink()
+    assert _run_store(tmp_path, "no-tracing", files) == first  # the executables alone: nothing traced
+    for p in exes:
+        p.unlink()
+    assert _run_store(tmp_path, "trace", files) == first  # compiled from JAX's cache now
+    assert not list(store.glob("*.xla")) and list(store.glob("*.jaxexp"))
+
+
 def test_programs_unused_for_a_month_are_removed(tmp_path):
     import os
     import time
