@@ -71,7 +71,9 @@ def _rows(res: AFCResult, part: list[int], scenes, details: bool = True) -> list
     LP status codes of scenes with an unfinished program. ``undecided`` counts those programs."""
     st1, st2 = np.asarray(res.status_first), np.asarray(res.status_second)
     undecided = (unfinished(st1).sum(axis=(1, 2)) + unfinished(st2).sum(axis=1)).tolist()
+    need1, need2 = st1 != int(OPTIMAL), st2 != int(OPTIMAL)  # once per batch (an IntEnum per scene: 19 us)
     names = _SUMMARY + (_DETAILS if details else ())
+    per_object = [name for name in _PER_OBJECT if name in names]
     fields = {name: np.asarray(getattr(res, name)).tolist() for name in names}
     rows = []
     for b, k in enumerate(part):
@@ -79,11 +81,10 @@ def _rows(res: AFCResult, part: list[int], scenes, details: bool = True) -> list
         row["undecided"] = undecided[b]
         if undecided[b] and not details:
             row["status_first"], row["status_second"] = st1[b].tolist(), st2[b].tolist()
-        row["_need"] = (st1[b] != OPTIMAL, st2[b] != OPTIMAL)  # for the distances; removed by finish
+        row["_need"] = (need1[b], need2[b])  # for the distances; removed by finish
         m = scenes[k].m
-        for name in _PER_OBJECT:
-            if name in row:
-                row[name] = row[name][:m]
+        for name in per_object:
+            row[name] = row[name][:m]
         rows.append(row)
     return rows
 

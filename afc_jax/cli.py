@@ -43,8 +43,7 @@ THREADS_HELP = "chunks solved side by side (default: the CPU cores, up to 8; 1 o
 def cmd_check(args) -> int:
     import gc
 
-    from .analysis import Analyser, report
-    from .io import FileError, dumps, read_records
+    from .analysis import Analyser
 
     if _invalid("check", [("--threads", args.threads is None or args.threads >= 1,
                             f"must be a positive integer, got {args.threads}")]):  # fmt: skip
@@ -57,20 +56,30 @@ def cmd_check(args) -> int:
     analyser = Analyser(
         progress=bar.update if bar else None, details=args.details, distances=not args.no_distance, threads=args.threads
     )
-    records, file_errors = [], []
-    gc.disable()  # reading makes no cycles; the collector cost 10% of it (20,000 scenes, jax imported)
+    # One bounded pass that makes few reference cycles, holding every scene and row: the collector, which
+    # scans them again and again, cost 10% of the reading and a third of the rows' conversion (20,000 scenes).
+    gc.disable()
     try:
-        for path in args.files:
-            try:
-                for rec in read_records(path):
-                    records.append(rec)
-                    if rec.scene is not None:
-                        analyser.add(rec.scene)
-            except FileError as e:
-                file_errors.append(str(e))
-                print(f"afc-jax: {e}", file=sys.stderr)
+        return _check(args, analyser, bar)
     finally:
         gc.enable()
+
+
+def _check(args, analyser, bar) -> int:
+    """``check``'s read, analysis and report (``cmd_check`` has set up the analyser and progress bar)."""
+    from .analysis import report
+    from .io import FileError, dumps, read_records
+
+    records, file_errors = [], []
+    for path in args.files:
+        try:
+            for rec in read_records(path):
+                records.append(rec)
+                if rec.scene is not None:
+                    analyser.add(rec.scene)
+        except FileError as e:
+            file_errors.append(str(e))
+            print(f"afc-jax: {e}", file=sys.stderr)
     try:
         rows = iter(analyser.finish())
     finally:
