@@ -11,11 +11,11 @@ random placements), ``spheres3_sweep`` (three spheres in a line, six fingers, 20
 row, three fingers anywhere on the books' perimeters, 20,000 random placements) and ``stacked_sweep`` (two
 stacked 3D boxes, four fingers at random ray directions, 20,000 random placements).
 
-For each row: the whole ``afc-jax`` process (import, parsing, compilation, solve, output) timed twice, cold
-(empty compilation cache) and warm (the cache the cold run filled); the HiGHS loop (tests/highs_oracle.py,
-numpy matrices and one ``linprog(method="highs")`` call per program, every program of a scene) on a seeded
-subsample; ratios per scene, the engine's programs per second, verdict agreement on the subsample, and
-the flops a scene needs (tableau entries x pivots x 2) against the time it took. Writes
+For each row: the whole ``afc-jax`` process (import, parsing, compilation, solve, output) timed cold (empty
+compilation cache) and warm (the cache the cold run filled; the median of three runs); the HiGHS loop
+(tests/highs_oracle.py, numpy matrices and one ``linprog(method="highs")`` call per program, every program
+of a scene) on a seeded subsample; ratios per scene, the engine's programs per second, verdict agreement on
+the subsample, and the flops a scene needs (tableau entries x pivots x 2) against the time it took. Writes
 ``results/workloads/workloads.json`` and ``results/workloads/README.md``.
 """
 
@@ -41,6 +41,7 @@ from afc_jax import generate as gen  # noqa: E402
 from highs_oracle import oracle  # noqa: E402
 
 OUT = ROOT / "results" / "workloads"
+WARM_RUNS = 3  # the warm figure is the median of these (one run moved by up to 25% on this machine)
 
 
 def line_of(m: int, dim: int) -> dict:
@@ -158,8 +159,11 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
         path.write_text("".join(json.dumps(s) + "\n" for s in scenes))
         cmd = ["afc-jax", "check", "--json", "--quiet", "--no-distance", str(path)]  # verdicts and Q, as HiGHS
         cold = run(cmd, cache)
-        with open(work / "out.jsonl", "w") as f:
-            warm = run(cmd, cache, stdout=f)
+        times = []
+        for _ in range(WARM_RUNS):
+            with open(work / "out.jsonl", "w") as f:
+                times.append(run(cmd, cache, stdout=f))
+        warm = float(np.median(times))
         ours = [json.loads(x) for x in (work / "out.jsonl").read_text().splitlines()]
         keys = [(r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]) for r in ours]
         solve_s = None
@@ -169,13 +173,17 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
         path.write_text(json.dumps(spec))
         n_samples = min(baseline, count)
         cold = run(["afc-jax", "sweep", str(path), "--out", str(work / "cold"), "--quiet", "--samples", "0"], cache)
-        warm = run(
-            ["afc-jax", "sweep", str(path), "--out", str(work / "warm"), "--quiet", "--samples", str(n_samples)], cache
-        )
-        summary = json.loads((work / "warm" / "sweep.json").read_text())
+        times, solves = [], []
+        for k in range(WARM_RUNS):  # each into a fresh folder (a sweep resumes from its folder's chunks)
+            out = work / f"warm{k}"
+            samples = str(n_samples if k == 0 else 0)
+            cmd = ["afc-jax", "sweep", str(path), "--out", str(out), "--quiet", "--samples", samples]
+            times.append(run(cmd, cache))
+            summary = json.loads((out / "sweep.json").read_text())
+            solves.append(summary["seconds_this_run"])
+        warm, solve_s = float(np.median(times)), float(np.median(solves))
         count = summary["placements"]
-        solve_s = summary["seconds_this_run"]
-        recs = [json.loads(x) for x in (work / "warm" / "samples.jsonl").read_text().splitlines()]
+        recs = [json.loads(x) for x in (work / "warm0" / "samples.jsonl").read_text().splitlines()]
         scenes = [r["scene"] for r in recs]
         keys = [(r["first_kind"], r["per_object"], r["second_kind"]) for r in recs]
     rng = np.random.default_rng(5)
@@ -239,7 +247,8 @@ def main(argv=None) -> int:
         "# The engine on users' workloads",
         "",
         f"Machine: {result['machine']}. Command: `{result['command']}`.",
-        "Whole `afc-jax` process, warm compilation cache (cold in brackets); the HiGHS loop in the same run.",
+        "Whole `afc-jax` process, warm compilation cache (median of three runs; cold in brackets); the HiGHS "
+        "loop in the same run.",
         "",
         "| workload | scenes | afc-jax scenes/s | HiGHS scenes/s | ratio warm (cold) | programs/s | agreement | "
         "GFLOP/s implied |",
