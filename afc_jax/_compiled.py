@@ -238,13 +238,14 @@ def _load_executable(path: Path) -> Callable | None:
     return lambda xs: _rebuild(recipe, call(*xs))
 
 
-def _stored_entry(fn, static: dict, tree, leaves, path: Path, exe: Path) -> Callable | None:
+def _stored_entry(fn, static: dict, tree, leaves, path: Path, exe: Path | None) -> Callable | None:
     """The entry of one shape from the store: its compiled executable (``exe``: about 0.3 s less to load
-    than the program, which is lowered again and its executable read from the persistent cache), else its
-    traced program (``path``), else traced now and written; None where it cannot be exported."""
+    than the program, which is lowered again and its executable read from the persistent cache; None: not
+    kept), else its traced program (``path``), else traced now and written; None where it cannot be
+    exported."""
     from jax import export
 
-    entry = _load_executable(exe)
+    entry = _load_executable(exe) if exe is not None else None
     if entry is not None:
         return entry
     exported = None
@@ -270,7 +271,7 @@ def _stored_entry(fn, static: dict, tree, leaves, path: Path, exe: Path) -> Call
         except Exception:  # not serialisable here: used, not kept
             pass
     call, fresh = _compile(exported, leaves)
-    if fresh:
+    if fresh and exe is not None:
         _keep_executable(exe, recipe, call)
     return lambda xs: _rebuild(recipe, call(*xs))
 
@@ -332,8 +333,10 @@ class ShapeCache:
             if " at 0x" not in text:  # every part of the name is stable across processes
                 stem = self.name.replace(" ", "_")
                 name = f"{stem}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
-                exe = f"{stem}-{hashlib.sha256((text + _machine_tag()).encode()).hexdigest()[:32]}.xla"
-                entry = _stored_entry(self.fn, static, tree, leaves, store / name, store / exe)
+                exe = None
+                if len(jax.devices()) == 1:  # an executable is kept for a one-device backend only (loaded there)
+                    exe = store / f"{stem}-{hashlib.sha256((text + _machine_tag()).encode()).hexdigest()[:32]}.xla"
+                entry = _stored_entry(self.fn, static, tree, leaves, store / name, exe)
                 if entry is not None:
                     return entry
         jitted = jax.jit(functools.partial(self.fn, **static))
