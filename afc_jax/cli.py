@@ -58,11 +58,13 @@ def cmd_check(args) -> int:
     )
     # One bounded pass that makes few reference cycles, holding every scene and row: the collector, which
     # scans them again and again, cost 10% of the reading and a third of the rows' conversion (20,000 scenes).
+    was_enabled = gc.isenabled()  # main() may be called from a program that set the collector itself
     gc.disable()
     try:
         return _check(args, analyser, bar)
     finally:
-        gc.enable()
+        if was_enabled:
+            gc.enable()
 
 
 def _check(args, analyser, bar) -> int:
