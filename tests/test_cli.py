@@ -34,6 +34,24 @@ def test_check_json_records(capsys):
         assert (rec["second_kind"]["quality"] > 0) == rec["second_kind"]["holds"]
 
 
+def test_output_written_in_blocks_is_the_same(capsys, monkeypatch):
+    """check writes its lines in blocks (``WRITE_BLOCK``): with blocks of 2 lines, a table of 11 lines and
+    the JSON of 10 scenes (3 of them bad) come out whole and in order."""
+    import afc_jax.cli as cli
+
+    batch = str(ROOT / "examples" / "batch_with_errors.jsonl")
+    outs = {}
+    for block in (1024, 2):
+        monkeypatch.setattr(cli, "WRITE_BLOCK", block)
+        for fmt in (["--json"], []):
+            assert main(["check", "--quiet", "--no-distance", *fmt, batch]) == 1
+            outs[block, bool(fmt)] = capsys.readouterr().out
+    for fmt in (True, False):
+        assert outs[2, fmt] == outs[1024, fmt]
+        assert len(outs[2, fmt].splitlines()) == len(EXPECTED) + 3 + (not fmt)
+        assert outs[2, fmt].endswith("\n") and "\n\n" not in outs[2, fmt]
+
+
 def test_table_output(capsys):
     assert main(["check", str(ROOT / "examples" / "paper_case3.json")]) == 0
     lines = capsys.readouterr().out.splitlines()
