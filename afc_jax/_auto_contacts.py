@@ -2,9 +2,9 @@
 
 Objects whose surfaces are within ``tolerance`` of each other touch. A contact patch becomes point contacts
 at its corners: two points for a shared 2D edge, the corners MuJoCo's collision reports for 3D faces (the
-overlap polygon's vertices for box faces, four rim points for a cylinder standing on a face), one point
-for curved contacts. 2D uses shapely, 3D MuJoCo's collision (meshes by their convex hulls); both come
-with ``pip install 'afc-jax[shapes]'``. Overlaps deeper than the tolerance are errors.
+overlap polygon's vertices for box faces, four rim points for a cylinder standing on a face, turned by the
+scene's own geometry), one point for curved contacts. 2D uses shapely, 3D MuJoCo's collision (meshes by
+their convex hulls); both come with ``pip install 'afc-jax[shapes]'``. Overlaps deeper than the tolerance are errors.
 
 Each contact is ``(a, b, point, normal)`` with a < b and the normal pointing into object a.
 """
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._shapes import ROUND, Shape
+from ._shapes import FACETS, ROUND, Shape
 from ._validate import SceneError
 
 FIELD = "object_contacts"
@@ -211,7 +211,8 @@ def _contacts_3d(shapes, tol) -> list[tuple]:
     for (a, b), found in pairs.items():
         n = np.mean([x[1] for x in found], axis=0)
         n /= np.linalg.norm(n)
-        pts = _patch(shapes[a], shapes[b], np.array([x[0] for x in found]), n, tol) if len(found) > 1 else None
+        flat = len(found) > 1 or any(_end_on(shapes[k], n, found[0][0], tol) for k in (a, b))
+        pts = _patch(shapes[a], shapes[b], np.array([x[0] for x in found]), n, tol) if flat else None
         if pts is None:
             pts, normals = [x[0] for x in found], [x[1] for x in found]
         else:
@@ -237,11 +238,13 @@ def _patch(A: Shape, B: Shape, pts: np.ndarray, n: np.ndarray, tol: float):
     if np.any(np.abs((pts - c) @ n) > tol):
         return None
     hulls = []
-    for X in (A, B):
+    for X, Y in ((A, B), (B, A)):
         if X.kind == FACETS:
             near = X.vertices[np.abs((X.vertices - c) @ n) <= tol]
             if not len(near):
                 return None
+        elif _end_on(X, n, c, tol):
+            near = _rim(X, Y, n, c, tol)
         else:
             near = pts
         hulls.append(MultiPoint([tuple(x) for x in np.stack([(near - c) @ e1, (near - c) @ e2], 1)]).convex_hull)
@@ -254,3 +257,51 @@ def _patch(A: Shape, B: Shape, pts: np.ndarray, n: np.ndarray, tol: float):
         if all(np.linalg.norm(x - k) > tol for k in keep):
             keep.append(x)
     return [c + x * e1 + y * e2 for x, y in keep]
+
+
+RIM_POINTS = 8  # a cylinder's end disc in a flat contact: an inscribed regular octagon (90% of its area)
+
+
+def _end_on(X: Shape, n: np.ndarray, c: np.ndarray, tol: float) -> bool:
+    """Whether ``X`` is a cylinder whose end disc lies in the contact plane through ``c`` with normal ``n``."""
+    if X.type != "cylinder" or abs(float(X.axis @ n)) < 1 - 1e-9:
+        return False
+    end = X.centre + X.axis * X.half_height * np.sign(float(X.axis @ (c - X.centre)))
+    return abs(float((end - c) @ n)) <= tol
+
+
+def _rim(X: Shape, Y: Shape, n: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """``RIM_POINTS`` points on the rim of cylinder ``X``'s end disc in the contact plane, turned by the
+    scene's own geometry (so that they move with the scene, whatever its units, position or frame): the
+    first of the longest edges of ``Y``'s face there (in ``Y``'s vertex order), else the direction
+    between the two objects' centres. MuJoCo's own rim points turned with the world frame and the
+    units, and with them the verdicts. Coaxial round objects give no direction: the world's is used."""
+    end = X.centre + X.axis * X.half_height * np.sign(float(X.axis @ (c - X.centre)))
+    ref = None
+    if Y.kind == FACETS:
+        idx = np.flatnonzero(np.abs((Y.vertices - c) @ n) <= tol)
+        edges = [(i, j) for i in map(int, idx) for j in map(int, idx) if i < j and _is_edge(Y, i, j, n, c, tol)]
+        if edges:
+            length = [float(np.linalg.norm(Y.vertices[j] - Y.vertices[i])) for i, j in edges]
+            i, j = edges[next(k for k, v in enumerate(length) if v >= max(length) * (1 - 1e-6))]
+            ref = Y.vertices[j] - Y.vertices[i]
+    if ref is None:
+        ref = Y.centre - X.centre
+    ref = ref - (ref @ n) * n
+    if np.linalg.norm(ref) <= 1e-9 * max(X.radius, tol):
+        ref = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
+    e1 = ref / np.linalg.norm(ref)
+    e2 = np.cross(n, e1)
+    t = 2 * np.pi * np.arange(RIM_POINTS) / RIM_POINTS
+    return end + X.radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
+
+
+def _is_edge(Y: Shape, i: int, j: int, n, c, tol: float) -> bool:
+    """Whether vertices i and j of polyhedron ``Y`` (both in the contact plane) bound its face there: no
+    other vertex of that face lies off the line through them on both sides."""
+    others = np.flatnonzero(np.abs((Y.vertices - c) @ n) <= tol)
+    d = np.cross(n, Y.vertices[j] - Y.vertices[i])
+    side = (Y.vertices[others] - Y.vertices[i]) @ d
+    reach = float(np.max(np.linalg.norm(Y.vertices[others] - Y.vertices[i], axis=1)))
+    scale = float(np.linalg.norm(d)) * max(reach, 1e-300)
+    return not (np.any(side > 1e-9 * scale) and np.any(side < -1e-9 * scale))

@@ -26,14 +26,15 @@ print(*counts)
 
 @pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="counts memory mappings in /proc (Linux)")
 def test_compiled_programs_of_evicted_shapes_release_their_memory():
-    files = ["cylinder_on_box", "hex_nut_on_box", "spheres2_four_fingers", "line3_three_fingers_second_kind",
+    files = ["spheres2_four_fingers", "cylinder_on_box", "line3_three_fingers_second_kind", "hex_nut_on_box",
              "books_on_a_shelf"]  # fmt: skip
     paths = [str(ROOT / "examples" / f"{f}.json") for f in files]
     r = subprocess.run([sys.executable, "-c", SCRIPT, *paths], capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     counts = [int(x) for x in r.stdout.split()]
-    # five shapes, one held at a time: after the first two the count stops growing (unbounded, each new
-    # shape adds 700-1,400 mappings to the highest count so far)
+    # four shapes (the cylinder's and the nut's share one), one held at a time: the first fills both slots
+    # (analysis and distances), so after it the count stops growing (unbounded, each new shape adds
+    # 700-1,400 mappings to the highest count so far)
     for i in range(2, len(counts)):
         assert counts[i] < max(counts[:i]) + 300, counts
 

@@ -248,6 +248,64 @@ def test_a_rotated_and_moved_box_scene_keeps_its_verdicts():
     assert key_ours(r0) == key_ours(r1)
 
 
+OVERHANG = {  # a cylinder standing on a box, overhanging two of its edges (found by a random search)
+    "dim": 3, "friction_edges": 6, "object_contacts": "auto", "contact_mu": 1.0,
+    "objects": [
+        {"shape": {"type": "box", "size": [0.9015557629485442, 0.701979871231052, 1.0137396142393484]},
+         "position": [0.0, 0.0, 0.5068698071196742], "density": 1.0},
+        {"shape": {"type": "cylinder", "radius": 0.3606019760080116, "height": 1.4350335053162007},
+         "position": [-0.14729605573764754, 0.12847900674686125, 1.7312563668974488], "density": 1.0},
+    ],
+    "fingers": [{"object": o, "direction": d, "mu": 1.0} for o, d in [
+        (1, [0.129, 1.539, 1.853]), (0, [1.202, 1.536, 1.250]), (0, [-1.267, -0.514, 0.237]),
+        (0, [0.391, 1.347, -1.848]), (0, [0.270, -0.677, -0.137]), (1, [1.010, 0.472, -0.121]),
+        (0, [-0.118, 0.949, -0.094]),
+    ]],
+}  # fmt: skip
+
+
+def _move(scene, s, k, shift, Q):
+    """``scene`` in other units (lengths x s, masses x k), turned by Q and moved by shift."""
+    out = copy.deepcopy(scene)
+    for o in out["objects"]:
+        o["position"] = (s * Q @ o["position"] + shift).tolist()
+        o["density"] *= k / s**3
+        sh = o["shape"]
+        if sh["type"] == "box":
+            sh["size"] = [s * v for v in sh["size"]]
+            sh["rotation"] = Q.tolist()
+        else:
+            sh["radius"], sh["height"], sh["axis"] = s * sh["radius"], s * sh["height"], (Q @ [0, 0, 1]).tolist()
+    for f in out["fingers"]:
+        f["direction"] = (Q @ f["direction"]).tolist()
+    return out
+
+
+def test_a_cylinder_on_a_face_gets_the_same_patch_in_any_units_place_and_frame():
+    """The rim points of a standing cylinder are turned by the scene's geometry: MuJoCo's own (an inscribed
+    square) turned with the units and the position, and this scene's verdicts with them (in 0.114 m and
+    0.77 kg units, moved by 2.3 m, every verdict changed)."""
+    base = afc_jax.parse_scene(OVERHANG)
+    r0 = afc_jax.check(base)
+    assert base.r == 8  # the octagon clipped by two box edges
+    assert key_ours(r0) == key_ref(oracle(base.to_json())) == (True, (True, True), True)
+    Q = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
+    Q = Q if np.linalg.det(Q) > 0 else -Q
+    for s, k, shift, R in [(0.11352800927855458, 0.7718652309893792, [2.3] * 3, np.eye(3)), (1000.0, 1000.0,
+                           [3000.0, -2000.0, 500.0], np.eye(3)), (0.0254, 0.4536, [0.1, 0.2, 0.3], Q)]:  # fmt: skip
+        moved = afc_jax.parse_scene(_move(OVERHANG, s, k, np.asarray(shift), R))
+        back = (moved.contact_points - shift) @ R / s
+        gap = np.linalg.norm(back[:, None] - base.contact_points[None], axis=2)  # the same points, any order
+        assert moved.r == base.r and gap.min(0).max() < 1e-9 and gap.min(1).max() < 1e-9
+        r1 = afc_jax.check(moved)
+        if R is Q:  # turned, the 6-edge pyramids keep the frame's convention (docs/model.md): the oracle judges
+            assert key_ours(r1) == key_ref(oracle(moved.to_json()))
+            continue
+        assert key_ours(r1) == key_ours(r0)
+        for kind in ("first_kind", "second_kind"):
+            assert r1[kind]["quality_unitless"] == pytest.approx(r0[kind]["quality_unitless"], rel=1e-6)
+
+
 BAD = [
     ({"type": "polygon", "vertices": [[0, 0], [0, 1], [1, 0]]}, "objects[0].shape.vertices", "clockwise"),
     (
