@@ -2,9 +2,10 @@
 
 Objects whose surfaces are within ``tolerance`` of each other touch. A contact patch becomes point contacts
 at its corners: two points for a shared 2D edge, the corners MuJoCo's collision reports for 3D faces (the
-overlap polygon's vertices for box faces, four rim points for a cylinder standing on a face, turned by the
-scene's own geometry), one point for curved contacts. 2D uses shapely, 3D MuJoCo's collision (meshes by
-their convex hulls); both come with ``pip install 'afc-jax[shapes]'``. Overlaps deeper than the tolerance are errors.
+overlap polygon's vertices for box faces), eight rim points for a cylinder standing on a face (an inscribed
+octagon turned by the scene's own geometry), one point for curved contacts. 2D uses shapely, 3D MuJoCo's
+collision (meshes by their convex hulls); both come with ``pip install 'afc-jax[shapes]'``. Overlaps deeper
+than the tolerance are errors.
 
 Each contact is ``(a, b, point, normal)`` with a < b and the normal pointing into object a.
 """
@@ -275,7 +276,7 @@ def _rim(X: Shape, Y: Shape, n: np.ndarray, c: np.ndarray, tol: float) -> np.nda
     scene's own geometry (so that they move with the scene, whatever its units, position or frame): the
     first of the longest edges of ``Y``'s face there (in ``Y``'s vertex order), else the direction
     between the two objects' centres. MuJoCo's own rim points turned with the world frame and the
-    units, and with them the verdicts. Coaxial round objects give no direction: the world's is used."""
+    units, and with them the verdicts. Coaxial cylinders give no direction: the frame's axes are used."""
     end = X.centre + X.axis * X.half_height * np.sign(float(X.axis @ (c - X.centre)))
     ref = None
     if Y.kind == FACETS:
