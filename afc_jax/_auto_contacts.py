@@ -227,10 +227,9 @@ def _contacts_3d(shapes, tol) -> list[tuple]:
 def _patch(A: Shape, B: Shape, pts: np.ndarray, n: np.ndarray, tol: float):
     """The corners of a flat contact patch (a face or an edge on a face): the intersection, in the contact
     plane, of the two objects' features within ``tol`` of that plane (polyhedra: their vertices there;
-    round and cylinder: MuJoCo's points). None where the patch is not flat or the intersection fails."""
+    a cylinder's end disc in that plane: its rim octagon, ``_rim``; otherwise MuJoCo's points). None where
+    the patch is not flat or the intersection fails."""
     from shapely.geometry import MultiPoint
-
-    from ._shapes import FACETS
 
     c = pts.mean(0)
     e1 = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
@@ -245,7 +244,7 @@ def _patch(A: Shape, B: Shape, pts: np.ndarray, n: np.ndarray, tol: float):
             if not len(near):
                 return None
         elif _end_on(X, n, c, tol):
-            near = _rim(X, Y, n, c, tol)
+            near = _rim(X, Y, n, c, tol, e1)
         else:
             near = pts
         hulls.append(MultiPoint([tuple(x) for x in np.stack([(near - c) @ e1, (near - c) @ e2], 1)]).convex_hull)
@@ -263,25 +262,29 @@ def _patch(A: Shape, B: Shape, pts: np.ndarray, n: np.ndarray, tol: float):
 RIM_POINTS = 8  # a cylinder's end disc in a flat contact: an inscribed regular octagon (90% of its area)
 
 
+def _end_centre(X: Shape, c: np.ndarray) -> np.ndarray:
+    """The centre of cylinder ``X``'s end disc on the side of the point ``c``."""
+    return X.centre + X.axis * X.half_height * np.sign(float(X.axis @ (c - X.centre)))
+
+
 def _end_on(X: Shape, n: np.ndarray, c: np.ndarray, tol: float) -> bool:
     """Whether ``X`` is a cylinder whose end disc lies in the contact plane through ``c`` with normal ``n``."""
     if X.type != "cylinder" or abs(float(X.axis @ n)) < 1 - 1e-9:
         return False
-    end = X.centre + X.axis * X.half_height * np.sign(float(X.axis @ (c - X.centre)))
-    return abs(float((end - c) @ n)) <= tol
+    return abs(float((_end_centre(X, c) - c) @ n)) <= tol
 
 
-def _rim(X: Shape, Y: Shape, n: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+def _rim(X: Shape, Y: Shape, n: np.ndarray, c: np.ndarray, tol: float, e1: np.ndarray) -> np.ndarray:
     """``RIM_POINTS`` points on the rim of cylinder ``X``'s end disc in the contact plane, turned by the
     scene's own geometry (so that they move with the scene, whatever its units, position or frame): the
     first of the longest edges of ``Y``'s face there (in ``Y``'s vertex order), else the direction
     between the two objects' centres. MuJoCo's own rim points turned with the world frame and the
-    units, and with them the verdicts. Coaxial cylinders give no direction: the frame's axes are used."""
-    end = X.centre + X.axis * X.half_height * np.sign(float(X.axis @ (c - X.centre)))
+    units, and with them the verdicts. Coaxial cylinders give no direction: ``e1`` (the contact plane's
+    axis from the frame's) is used."""
     ref = None
     if Y.kind == FACETS:
-        idx = np.flatnonzero(np.abs((Y.vertices - c) @ n) <= tol)
-        edges = [(i, j) for i in map(int, idx) for j in map(int, idx) if i < j and _is_edge(Y, i, j, n, c, tol)]
+        idx = [int(i) for i in np.flatnonzero(np.abs((Y.vertices - c) @ n) <= tol)]
+        edges = [(i, j) for i in idx for j in idx if i < j and _is_edge(Y.vertices, i, j, idx, n)]
         if edges:
             length = [float(np.linalg.norm(Y.vertices[j] - Y.vertices[i])) for i, j in edges]
             i, j = edges[next(k for k, v in enumerate(length) if v >= max(length) * (1 - 1e-6))]
@@ -289,20 +292,16 @@ def _rim(X: Shape, Y: Shape, n: np.ndarray, c: np.ndarray, tol: float) -> np.nda
     if ref is None:
         ref = Y.centre - X.centre
     ref = ref - (ref @ n) * n
-    if np.linalg.norm(ref) <= 1e-9 * max(X.radius, tol):
-        ref = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
-    e1 = ref / np.linalg.norm(ref)
-    e2 = np.cross(n, e1)
+    u = ref / np.linalg.norm(ref) if np.linalg.norm(ref) > 1e-9 * max(X.radius, tol) else e1
+    v = np.cross(n, u)
     t = 2 * np.pi * np.arange(RIM_POINTS) / RIM_POINTS
-    return end + X.radius * (np.cos(t)[:, None] * e1 + np.sin(t)[:, None] * e2)
+    return _end_centre(X, c) + X.radius * (np.cos(t)[:, None] * u + np.sin(t)[:, None] * v)
 
 
-def _is_edge(Y: Shape, i: int, j: int, n, c, tol: float) -> bool:
-    """Whether vertices i and j of polyhedron ``Y`` (both in the contact plane) bound its face there: no
-    other vertex of that face lies off the line through them on both sides."""
-    others = np.flatnonzero(np.abs((Y.vertices - c) @ n) <= tol)
-    d = np.cross(n, Y.vertices[j] - Y.vertices[i])
-    side = (Y.vertices[others] - Y.vertices[i]) @ d
-    reach = float(np.max(np.linalg.norm(Y.vertices[others] - Y.vertices[i], axis=1)))
-    scale = float(np.linalg.norm(d)) * max(reach, 1e-300)
+def _is_edge(V: np.ndarray, i: int, j: int, face: list[int], n: np.ndarray) -> bool:
+    """Whether vertices i and j (of the vertices ``face`` of one planar face with normal ``n``) bound that
+    face: no vertex of it lies off the line through them on both sides."""
+    d = np.cross(n, V[j] - V[i])
+    side = (V[face] - V[i]) @ d
+    scale = float(np.linalg.norm(d)) * max(float(np.max(np.linalg.norm(V[face] - V[i], axis=1))), 1e-300)
     return not (np.any(side > 1e-9 * scale) and np.any(side < -1e-9 * scale))
