@@ -49,8 +49,8 @@ def _overlap(a: int, b: int, depth: float) -> SceneError:
 
 def _contacts_2d(shapes, tol) -> list[tuple]:
     try:
-        import shapely
         from shapely.geometry import Point, Polygon
+        from shapely.ops import nearest_points
     except ImportError:
         raise SceneError(FIELD, "automatic contacts in 2D need shapely: pip install 'afc-jax[shapes]'") from None
     geoms = [None if s.kind == ROUND else Polygon(s.vertices) for s in shapes]
@@ -75,7 +75,7 @@ def _contacts_2d(shapes, tol) -> list[tuple]:
                 if gap < -tol:
                     raise _overlap(a, b, -gap)
                 if gap <= tol:
-                    q = np.array(shapely.ops.nearest_points(P.exterior, c)[0].coords[0])
+                    q = np.array(nearest_points(P.exterior, c)[0].coords[0])
                     towards_disc = (disc.centre - q) / np.linalg.norm(disc.centre - q)
                     out.append((a, b, q, towards_disc if A is disc else -towards_disc))
                 continue

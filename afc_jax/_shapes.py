@@ -232,20 +232,23 @@ def _cylinder_sites(s: Shape, strata, rng):
 
 
 def _polygon_props(v: np.ndarray) -> tuple[float, np.ndarray, float]:
-    """Area, centroid and polar second moment about the centroid (density 1) of a simple polygon."""
+    """Area, centroid and polar second moment about the centroid (density 1) of a simple polygon (summed
+    about the vertices' mean, so that a polygon far from the origin loses no digits)."""
+    o = v.mean(0)
+    v = v - o
     x, y = v[:, 0], v[:, 1]
     xn, yn = np.roll(x, -1), np.roll(y, -1)
     cr = x * yn - xn * y
     area = cr.sum() / 2
     if area == 0:
-        return 0.0, v.mean(0), 0.0
+        return 0.0, o, 0.0
     c = np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * area)
     w = v - c
     x, y = w[:, 0], w[:, 1]
     xn, yn = np.roll(x, -1), np.roll(y, -1)
     cr = x * yn - xn * y
     J = (cr * (x * x + x * xn + xn * xn + y * y + y * yn + yn * yn)).sum() / 12
-    return float(area), c, float(J)
+    return float(area), o + c, float(J)
 
 
 def _polygon(v: np.ndarray, where: str, spec: dict, type_: str) -> Shape:
@@ -372,7 +375,8 @@ def parse_shape(x, dim: int, position, where: str, base_dir: Path | None = None)
             w, h = size
             corners = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2
             spec = {"type": "box", "size": list(size), "angle": ang}
-            return _polygon(c + corners @ R.T, where, spec, "box")
+            box = _polygon(c + corners @ R.T, where, spec, "box")
+            return dataclasses.replace(box, centre=c)  # the given centre exactly (the corners' centroid: to rounding)
         R = _rotation(x["rotation"], f"{where}.rotation") if "rotation" in x else np.eye(3)
         spec = {"type": "box", "size": list(size), "rotation": R.tolist()}
         return _box3(c, size, R, spec)

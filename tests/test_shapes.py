@@ -4,6 +4,8 @@ automatic contacts against hand-written ones, the HiGHS oracle on shape scenes, 
 import copy
 import json
 import math
+import subprocess
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -471,6 +473,41 @@ def test_a_disc_on_a_box_and_discs_touching_get_one_contact_each():
     }
     s = afc_jax.parse_scene(corner)  # a disc resting on the box's corner: the normal is along the centre line
     assert s.r == 1 and np.allclose(s.contact_points[0], [1.0, 0.5]) and np.allclose(s.contact_normals[0], [-0.6, -0.8])
+
+
+def test_a_disc_on_a_box_gets_its_contact_in_a_fresh_process():
+    """In a process where nothing had imported shapely.ops, a disc touching a polygon raised AttributeError
+    (the suite's other tests had imported it)."""
+    scene = {
+        "dim": 2,
+        "objects": [
+            {"shape": {"type": "box", "size": [2, 1]}, "position": [0, 0], "density": 1},
+            {"position": [0.3, 1.0], "radius": 0.5, "density": 1},
+        ],
+        "object_contacts": "auto",
+    }
+    code = "import json, sys, afc_jax; print(afc_jax.parse_scene(json.loads(sys.argv[1])).contact_points.tolist())"
+    p = subprocess.run([sys.executable, "-c", code, json.dumps(scene)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert np.allclose(json.loads(p.stdout), [[0.3, 0.5]])
+
+
+def test_a_turned_box_or_polygon_far_from_the_origin_keeps_its_centre():
+    """A 2D box's centre is its given position, and a polygon's centroid is summed about its own vertices: a
+    2 mm box turned 37 degrees, 20 m from the origin, was refused (its corners' centroid differed from the
+    position by more than 1e-9 of its size)."""
+    c = np.array([19.045025135875, 4.303207084241])
+    box = {"shape": {"type": "box", "size": [0.002, 0.001], "angle": 37.0}, "position": c.tolist(), "density": 1}
+    s = afc_jax.parse_scene({"dim": 2, "objects": [box]})
+    assert s.positions[0].tolist() == c.tolist()
+    a = math.radians(37.0)
+    R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    corners = c + (np.array([[-2, -1], [2, -1], [2, 1], [-2, 1]]) * 0.0005) @ R.T
+    poly = parse_shape({"type": "polygon", "vertices": corners.tolist()}, 2, None, "objects[0].shape")
+    assert np.linalg.norm(poly.centre - c) < 1e-12 * 0.002
+    assert poly.measure == pytest.approx(2e-6, rel=1e-9)
+    s = afc_jax.parse_scene({"dim": 2, "objects": [dict(box, shape=poly.spec)]})  # the centroid as position
+    assert np.linalg.norm(s.positions[0] - c) < 1e-12 * 0.002
 
 
 def test_scene_to_json_round_trips_shapes():
