@@ -4,8 +4,9 @@ Objects whose surfaces are within ``tolerance`` of each other touch. A contact p
 at its corners: two points for a shared 2D edge, the corners MuJoCo's collision reports for 3D faces (the
 overlap polygon's vertices for box faces), eight rim points for a cylinder standing on a face (an inscribed
 octagon turned by the scene's own geometry), one point for curved contacts. 2D uses shapely, 3D MuJoCo's
-collision (meshes by their convex hulls); both come with ``pip install 'afc-jax[shapes]'``. Overlaps deeper
-than the tolerance are errors.
+collision (meshes by their convex hulls; the shapes moved and scaled into the scene's own units first, as
+MuJoCo's tolerances are absolute); both come with ``pip install 'afc-jax[shapes]'``. Overlaps deeper than
+the tolerance are errors.
 
 Each contact is ``(a, b, point, normal)`` with a < b and the normal pointing into object a.
 """
@@ -133,29 +134,34 @@ def _edge_normal(s: Shape, q, tol) -> np.ndarray | None:
 # -------------------------------------------------------------------------------------------- 3D
 
 
-def _mjcf(shapes, tol) -> str:
+def _frame_of(shapes) -> tuple[np.ndarray, float]:
+    """Origin and length unit (a power of two near the scene's size) in which MuJoCo sees the shapes, so
+    that its collision, whose tolerances are absolute, finds the same contacts in any units and place."""
+    origin = np.mean([s.centre for s in shapes], axis=0)
+    return origin, 2.0 ** round(np.log2(max(scene_size(shapes), 1e-300)))
+
+
+def _mjcf(shapes, tol, origin, unit) -> str:
+    """MJCF of the shapes in the frame (origin, unit) of ``_frame_of``; ``tol`` in the scene's units."""
     assets, bodies = [], []
     for i, s in enumerate(shapes):
-        common = f'margin="{2 * tol!r}"'
+        common = f'margin="{2 * tol / unit!r}"'
         if s.type == "box":
-            half = 0.5 * np.asarray(s.spec["size"], float)
+            half = 0.5 * np.asarray(s.spec["size"], float) / unit
             q = _quat_of(np.asarray(s.spec["rotation"], float))
             geom = f'<geom type="box" size="{_fmt(half)}" quat="{_fmt(q)}" {common}/>'
-            pos = s.centre
         elif s.type == "sphere":
-            geom = f'<geom type="sphere" size="{s.radius!r}" {common}/>'
-            pos = s.centre
+            geom = f'<geom type="sphere" size="{s.radius / unit!r}" {common}/>'
         elif s.type == "cylinder":
             q = _quat_z_to(s.axis)
-            geom = f'<geom type="cylinder" size="{s.radius!r} {s.half_height!r}" quat="{_fmt(q)}" {common}/>'
-            pos = s.centre
+            size = f"{s.radius / unit!r} {s.half_height / unit!r}"
+            geom = f'<geom type="cylinder" size="{size}" quat="{_fmt(q)}" {common}/>'
         else:
-            verts = s.vertices - s.centre
+            verts = (s.vertices - s.centre) / unit
             faces = s.faces
             assets.append(f'<mesh name="m{i}" vertex="{_fmt(verts.ravel())}" face="{_fmt(faces.ravel())}"/>')
             geom = f'<geom type="mesh" mesh="m{i}" {common}/>'
-            pos = s.centre
-        bodies.append(f'<body pos="{_fmt(pos)}"><freejoint/>{geom}</body>')
+        bodies.append(f'<body pos="{_fmt((s.centre - origin) / unit)}"><freejoint/>{geom}</body>')
     return (
         '<mujoco><option><flag multiccd="enable" gravity="disable"/></option>'
         f"<asset>{''.join(assets)}</asset><worldbody>{''.join(bodies)}</worldbody></mujoco>"
@@ -191,23 +197,25 @@ def _contacts_3d(shapes, tol) -> list[tuple]:
         import mujoco
     except ImportError:
         raise SceneError(FIELD, "automatic contacts in 3D need mujoco: pip install 'afc-jax[shapes]'") from None
+    origin, unit = _frame_of(shapes)
     try:
-        model = mujoco.MjModel.from_xml_string(_mjcf(shapes, tol))
+        model = mujoco.MjModel.from_xml_string(_mjcf(shapes, tol, origin, unit))
     except ValueError as e:
         raise SceneError(FIELD, f"MuJoCo could not build the shapes' collision model: {e}") from None
-    model.opt.ccd_tolerance = min(model.opt.ccd_tolerance, 1e-3 * tol)
+    model.opt.ccd_tolerance = min(model.opt.ccd_tolerance, 1e-3 * tol / unit)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     pairs: dict[tuple[int, int], list] = {}
     for c in data.contact[: data.ncon]:
         g1, g2 = int(c.geom[0]), int(c.geom[1])
-        if c.dist < -tol:
-            raise _overlap(min(g1, g2), max(g1, g2), -float(c.dist))
-        if c.dist > tol:
+        dist = float(c.dist) * unit
+        if dist < -tol:
+            raise _overlap(min(g1, g2), max(g1, g2), -dist)
+        if dist > tol:
             continue
         n12 = np.array(c.frame[:3], float)  # from geom 1 towards geom 2
         a, b, n = (g1, g2, -n12) if g1 < g2 else (g2, g1, n12)
-        pairs.setdefault((a, b), []).append((np.array(c.pos, float), n / np.linalg.norm(n)))
+        pairs.setdefault((a, b), []).append((origin + unit * np.array(c.pos, float), n / np.linalg.norm(n)))
     out = []
     for (a, b), found in pairs.items():
         n = np.mean([x[1] for x in found], axis=0)

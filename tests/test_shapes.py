@@ -308,6 +308,38 @@ def test_a_cylinder_on_a_face_gets_the_same_patch_in_any_units_place_and_frame()
             assert r1[kind]["quality_unitless"] == pytest.approx(r0[kind]["quality_unitless"], rel=1e-6)
 
 
+TURNED_STACK = {  # two boxes face to face; turned by TURN in 437 m units, MuJoCo found one contact, not four
+    "dim": 3, "friction_edges": 6, "object_contacts": "auto", "contact_mu": 0.6,
+    "objects": [
+        {"shape": {"type": "box", "size": [1.0647, 1.0662, 1.1019]}, "position": [0.0, 0.0, 0.55095], "density": 1.0},
+        {"shape": {"type": "box", "size": [1.3293, 1.2821, 0.7107]}, "position": [-0.1532, 0.0496, 1.45725],
+         "density": 1.0},
+    ],
+    "fingers": [{"object": o, "direction": d, "mu": 0.6} for o, d in [
+        (0, [-0.753, 0.998, -0.368]), (0, [0.730, 0.401, -0.037]), (0, [0.821, 0.473, 1.443]),
+        (0, [1.013, 0.398, 0.327]), (1, [-1.544, 0.007, 0.388]),
+    ]],
+}  # fmt: skip
+TURN = [[-0.8913809336790608, 0.3939289726171368, -0.2241874117925736],
+        [-0.3840201282178708, -0.39363446638299354, 0.8352128159929697],
+        [0.24076663431002204, 0.8305852583619476, 0.5021549127458985]]  # fmt: skip
+
+
+def test_mujoco_sees_the_shapes_in_the_scenes_own_units():
+    """MuJoCo's collision tolerances are absolute: the shapes go to it moved to their mean centre and scaled
+    by a power of two near the scene's size, so a face contact keeps its four corners in any units."""
+    Q = np.asarray(TURN)
+    base = afc_jax.parse_scene(_move(TURNED_STACK, 1.0, 1.0, np.zeros(3), Q))
+    assert base.r == 4
+    r0 = afc_jax.check(base)
+    for s, k, shift in [(437.32, 23.4, [-3.4, 5.5, 10.6]), (1000.0, 1.0, [0.0, 0.0, 0.0]), (1e-3, 1e-3, [2.0, 0, 0])]:
+        moved = afc_jax.parse_scene(_move(TURNED_STACK, s, k, np.asarray(shift), Q))
+        assert moved.r == 4, s
+        got = sorted(map(tuple, np.round((moved.contact_points - shift) / s, 6)))
+        assert got == sorted(map(tuple, np.round(base.contact_points, 6)))
+        assert key_ours(afc_jax.check(moved)) == key_ours(r0)
+
+
 BAD = [
     ({"type": "polygon", "vertices": [[0, 0], [0, 1], [1, 0]]}, "objects[0].shape.vertices", "clockwise"),
     (
