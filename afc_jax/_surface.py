@@ -113,7 +113,7 @@ def ray_cylinder(centre, axis, radius, half_height, o, u, xp=jnp):
     t_side = xp.where(upp > _EPS, _far_root(_dot(up, wp, xp) / safe, (_dot(wp, wp, xp) - radius**2) / safe, xp), xp.inf)
     t_cap = xp.where(ua > _EPS, (half_height - wa) / xp.where(ua > _EPS, ua, 1.0), xp.inf)
     t_cap = xp.where(ua < -_EPS, (-half_height - wa) / xp.where(ua < -_EPS, ua, 1.0), t_cap)
-    on_cap = t_cap <= t_side
+    on_cap = t_cap <= t_side * (1 + 1e-9)  # at the rim the cap, whatever the rounding
     t = xp.minimum(t_side, t_cap)
     radial = wp + t[..., None] * up
     n_side = -radial / xp.maximum(radius, _EPS)[..., None]
@@ -125,7 +125,7 @@ def ray_exit(surf: Surfaces, obj, o, u, xp=jnp):
     """Where the ray from ``o`` along unit ``u`` leaves object ``obj``: (point, inward unit normal)."""
     t_r, n_r = ray_round(surf.centre[obj], surf.radius[obj], o, u, xp)
     t_f, n_f = ray_facets(surf.facets[obj], surf.facet_mask[obj], o, u, xp)
-    k = xp.argmin(t_f)
+    k = xp.argmax(t_f <= xp.min(t_f) * (1 + 1e-9))  # at an edge or corner the first facet, whatever the rounding
     t_f, n_f = t_f[k], n_f[k]
     t_c, n_c = ray_cylinder(surf.centre[obj], surf.axis[obj], surf.radius[obj], surf.half_height[obj], o, u, xp)
     kind = surf.kind[obj]
@@ -143,11 +143,17 @@ def perimeter_point(surf: Surfaces, obj, s, xp=jnp):
     u = xp.stack([xp.cos(a), xp.sin(a)])
     p_round = surf.centre[obj] + surf.radius[obj] * u
     cum, verts = surf.perimeter_cum[obj], surf.perimeter[obj]
-    arc = s * cum[-1]
-    k = xp.clip(xp.searchsorted(cum, arc, side="right") - 1, 0, cum.shape[0] - 2)
+    frac = cum / xp.maximum(cum[-1], _EPS)
+    # s within 1e-9 of a corner's fraction is that corner (which then belongs to the edge it starts), so the
+    # side a finger at a corner takes does not depend on rounding (of the units, or of vertices far from the
+    # origin: 1 mm boxes 10 m away have fractions off by about 1e-12)
+    near = xp.abs(frac - s)
+    j = xp.argmin(near)
+    s_poly = xp.where(near[j] <= max(1e-9, 64 * float(xp.finfo(xp.result_type(frac)).eps)), frac[j], s)
+    k = xp.clip(xp.searchsorted(frac, s_poly, side="right") - 1, 0, cum.shape[0] - 2)
     seg = xp.maximum(cum[k + 1] - cum[k], _EPS)
     e = verts[k + 1] - verts[k]
-    p_poly = verts[k] + ((arc - cum[k]) / seg) * e
+    p_poly = verts[k] + ((s_poly - frac[k]) / xp.maximum(frac[k + 1] - frac[k], _EPS)) * e
     n_poly = xp.stack([-e[1], e[0]]) / seg
     is_round = surf.kind[obj] == ROUND
     return xp.where(is_round, p_round, p_poly), xp.where(is_round, -u, n_poly)

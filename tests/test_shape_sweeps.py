@@ -172,3 +172,31 @@ def test_the_optimiser_finds_grasps_on_boxes_and_checks_them_exactly():
         others = [shapes[j].inside_depth(p) for j in range(best.m) if j != o]
         assert max(others) < -0.05 * min(s.size for s in shapes) + 1e-12  # clear of the other books
     assert key_ours(rep)[2]
+
+
+def _in_units(scene: dict, s: float, k: float, shift) -> dict:
+    """A 2D shape scene with lengths x s, masses x k, moved by shift (in the new units)."""
+    out = copy.deepcopy(scene)
+    for o in out["objects"]:
+        o["position"] = (np.asarray(o["position"]) * s + shift).tolist()
+        o["density"] *= k / s**2
+        o["shape"]["size"] = [v * s for v in o["shape"]["size"]]
+    return out
+
+
+def test_a_perimeter_sweep_through_the_corners_is_the_same_in_any_units(tmp_path):
+    """Grid values that land exactly on a box's corner (s = 1/8 on a 1 x 3 book) put the finger on the edge
+    that starts there in any units: in millimetres or inches, rounding had moved it to the edge before, and
+    about 100 of the books' 96 x 96 placements changed verdicts."""
+    spec = json.loads((ROOT / "sweeps" / "specs" / "books_three_fingers.json").read_text())
+    for ax in spec["axes"]:
+        ax["values"]["num"] = 24  # corners at 3/24, 12/24 and 15/24
+    runs = []
+    for n, (s, k, shift) in enumerate([(1.0, 1.0, 0.0), (1e-3, 1e-3, 10.0), (0.0254, 0.4536, -3.0)]):
+        sp = dict(spec, scene=_in_units(spec["scene"], s, k, shift))
+        run_sweep(sp, tmp_path / str(n), samples_out=0)
+        runs.append(np.load(tmp_path / str(n) / "sweep.npz"))
+    assert runs[0]["first_kind"].any() and not runs[0]["first_kind"].all()
+    for r in runs[1:]:
+        for key in ("first_kind", "second_kind", "undecided"):
+            assert np.array_equal(r[key], runs[0][key]), key

@@ -308,6 +308,31 @@ def test_a_cylinder_on_a_face_gets_the_same_patch_in_any_units_place_and_frame()
             assert r1[kind]["quality_unitless"] == pytest.approx(r0[kind]["quality_unitless"], rel=1e-6)
 
 
+def test_a_ray_through_a_corner_takes_the_same_face_in_any_units_and_place():
+    """At a corner the first face is taken when the two hits agree to 1e-9 (relative), at a cylinder's rim
+    the cap: before, rounding chose, and a 0.2 m square moved by 0.3 m put a finger through its top-left
+    corner on the left face (a cylinder there, every rim finger on its side)."""
+
+    def normals(s, shift, angle):
+        box = {"shape": {"type": "box", "size": [2 * s, 2 * s], "angle": angle}, "position": [shift, shift]}
+        R = np.array([[math.cos(math.radians(angle)), -math.sin(math.radians(angle))],
+                      [math.sin(math.radians(angle)), math.cos(math.radians(angle))]])  # fmt: skip
+        corners = ([1, 1], [-1, 1], [-1, -1], [1, -1])
+        fingers = [{"object": 0, "direction": (R @ d).tolist(), "mu": 0.5} for d in corners]
+        scene = afc_jax.parse_scene({"dim": 2, "objects": [dict(box, density=1.0)], "fingers": fingers})
+        return np.round(scene.finger_normals @ R, 9).tolist()
+
+    ref = normals(1.0, 0.0, 0.0)
+    for s, shift, angle in [(0.1, 0.3, 0.0), (1e-3, 10.0, 0.0), (0.0254, -3.0, 0.0), (7.0, 1.0, 0.0), (1.0, 0.0, 30.0)]:
+        assert normals(s, shift, angle) == ref, (s, shift, angle)
+    for s, shift in [(1.0, 0.0), (0.1, 0.3), (1e-3, 10.0), (13.0, -5.0)]:  # through a cylinder's rim: the cap
+        cyl = {"shape": {"type": "cylinder", "radius": 0.6 * s, "height": 1.6 * s}, "position": [shift, -shift, shift]}
+        rim = ([0.6, 0, 0.8], [0, 0.6, -0.8], [-0.6, 0, 0.8], [0.3, 0.3 * 3**0.5, 0.8])
+        fingers = [{"object": 0, "direction": d, "mu": 0.5} for d in rim]
+        scene = afc_jax.parse_scene({"dim": 3, "objects": [dict(cyl, density=1.0)], "fingers": fingers})
+        assert np.allclose(scene.finger_normals, [[0, 0, -1], [0, 0, 1], [0, 0, -1], [0, 0, -1]]), (s, shift)
+
+
 TURNED_STACK = {  # two boxes face to face; turned by TURN in 437 m units, MuJoCo found one contact, not four
     "dim": 3, "friction_edges": 6, "object_contacts": "auto", "contact_mu": 0.6,
     "objects": [
