@@ -37,6 +37,8 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from ._linalg import solve as _linalg_solve
+
 
 class Status(enum.IntEnum):
     """Result code of one program (an ``int``: arrays of codes compare with the members)."""
@@ -115,8 +117,9 @@ def _argmin0(x):
     return _first(x <= jnp.min(x, axis=0)[None])
 
 
-def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res):
-    """Two-phase simplex for a chunk. G: (B, R, N), t: (B, R); ``cost`` (B, N) >= 0, default all ones."""
+def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res, refine=False):
+    """Two-phase simplex for a chunk. G: (B, R, N), t: (B, R); ``cost`` (B, N) >= 0, default all ones.
+    ``refine``: see :func:`_primal_check`."""
     B, R, N = G.shape
     dtype = G.dtype
     scale = jnp.maximum(jnp.max(jnp.abs(G), axis=2), jnp.abs(t))
@@ -200,17 +203,42 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
     state = (jnp.int32(0), T0, basis0, phase0, status0, done0, it0, jnp.zeros((N, B), bool))
     _, T, basis, _, status, _, it, _ = jax.lax.while_loop(cond, step, state)
 
-    rhs = T[:R, N, :]  # (R, B)
-    oh_b = (basis.T[:, :, None] == jnp.arange(N)[None, None, :]).astype(dtype)  # (B, R, N)
-    lam = jnp.sum(oh_b * rhs.T[:, :, None], axis=1)  # element-wise, not a dot: tiny dots are slow on CPU
-    lam = jnp.maximum(lam, 0.0)
-    res = jnp.max(jnp.abs(jnp.sum(Gs * lam[:, None, :], axis=2) - ts), axis=1)
-    bad = (status == OPTIMAL) & ((res > tol_res) | ~jnp.all(jnp.isfinite(lam), axis=1))
-    status = jnp.where(bad, NUMERICAL, status)
-    ok = status == OPTIMAL
-    value = jnp.where(ok, jnp.sum(lam * c[0].T, axis=1), jnp.inf)
-    lam = jnp.where(ok[:, None], lam, 0.0)
+    status, value, lam = _primal_check(Gs, ts, basis.T, T[:R, N, :].T, status, c[0].T, tol_res, refine)
     return status, value, lam, it, basis.T
+
+
+def _primal_check(Gs, ts, basis, xb, status, cost, tol_res, refine=False):
+    """The check of a chunk's optimal vertices on the equilibrated data. Gs: (B, R, N), ts, basis (-1: an
+    artificial), xb (the tableau's basic values): (B, R); cost: (B, N). A vertex that misses the residual
+    check is NUMERICAL, unless ``refine`` (the careful re-solve) and its values solved afresh from its
+    basis pass it: the tableau is never refactorised, so after hundreds of pivots its values can drift
+    although the basis is right. Returns (status, value, lam)."""
+    B, R, N = Gs.shape
+    oh_b = (basis[:, :, None] == jnp.arange(N)[None, None, :]).astype(Gs.dtype)  # (B, R, N)
+
+    def vertex(xb):  # lambda (B, N) and its residual (B,); element-wise, not dots: tiny dots are slow on CPU
+        lam = jnp.maximum(jnp.sum(oh_b * xb[:, :, None], axis=1), 0.0)
+        res = jnp.max(jnp.abs(jnp.sum(Gs * lam[:, None, :], axis=2) - ts), axis=1)
+        return lam, jnp.where(jnp.all(jnp.isfinite(lam), axis=1), res, jnp.inf)
+
+    lam, res = vertex(xb)
+    if refine:
+        redo = (status == OPTIMAL) & ~(res <= tol_res)
+
+        def afresh(xb):
+            structural = basis >= 0
+            cols = jnp.take_along_axis(Gs, jnp.clip(basis, 0, N - 1)[:, None, :], axis=2)  # (B, R, R)
+            Bm = jnp.where(structural[:, None, :], cols, jnp.eye(R, dtype=Gs.dtype))
+            y = _linalg_solve(Bm, jnp.asarray(ts))
+            y = jnp.where(structural, jnp.maximum(y, 0.0), 0.0)
+            return jnp.where((redo & jnp.all(jnp.isfinite(y), axis=1))[:, None], y, xb)
+
+        lam2, res2 = vertex(jax.lax.cond(jnp.any(redo), afresh, lambda xb: xb, jnp.asarray(xb)))
+        lam, res = jnp.where(redo[:, None], lam2, lam), jnp.where(redo, res2, res)
+    status = jnp.where((status == OPTIMAL) & ~(res <= tol_res), NUMERICAL, status)
+    ok = status == OPTIMAL
+    value = jnp.where(ok, jnp.sum(lam * cost, axis=1), jnp.inf)
+    return status, value, jnp.where(ok[:, None], lam, 0.0)
 
 
 class DirectionsResult(NamedTuple):
@@ -565,14 +593,19 @@ def simplex(
     tol: dict | None = None,
     careful: bool = False,
     cost=None,
+    _refine: bool = False,
 ) -> SimplexResult:
     """Traceable batched solve of ``min 1^T lam, G lam = t, lam >= 0``. G: (P, R, N), t: (P, R);
     ``cost`` (P, N), non-negative, replaces the 1s of the objective (``c^T lam``).
 
     Runs chunks of ``chunk`` programs one after another (``lax.map``), each with its own simplex loop,
     so a slow program holds back only its chunk. ``careful`` is the fallback for programs that ended
-    ``MAX_ITER`` or ``NUMERICAL``: Bland's rule from the first pivot, a 4x longer cap and a 100x stricter
-    pivot tolerance. Returns a :class:`SimplexResult` (status, value, lam, iterations, final basis).
+    ``MAX_ITER`` or ``NUMERICAL``: each program is solved with the ordinary settings and with Bland's rule
+    from the first pivot, a 4x longer cap and a 100x stricter pivot tolerance, both with vertices that miss
+    the residual check solved afresh from their basis (:func:`_primal_check`), and keeps the careful answer
+    where the ordinary one has no verdict (the careful settings alone ended three programs of a 3D scene
+    with a mesh on a nearly singular basis after 273-616 pivots, where the ordinary ones finished in about
+    25). Returns a :class:`SimplexResult` (status, value, lam, iterations, final basis).
     :func:`solve_lp` is the jitted entry point for users, with any batch axes and checked inputs.
     """
     P, R, N = G.shape
@@ -586,8 +619,11 @@ def simplex(
     tp = jnp.pad(t, ((0, pad), (0, 0)))
     cp = jnp.pad(jnp.ones((P, N), G.dtype) if cost is None else jnp.asarray(cost, G.dtype), ((0, pad), (0, 0)))
     kw = dict(max_iter=max_iter, bland_after=bland_after, **{k: float(v) for k, v in tol.items()})
+    plain = None
     if careful:  # Bland's rule from the start, a 4x longer cap and a 100x stricter pivot tolerance
+        plain = simplex(G, t, chunk=chunk, max_iter=max_iter, bland_after=bland_after, tol=tol, cost=cost, _refine=True)
         kw.update(max_iter=4 * max_iter, bland_after=0, tol_piv=100.0 * kw["tol_piv"])
+    kw["refine"] = careful or _refine
 
     def solve(Gc, tc, cc):
         return _solve_chunk(Gc, tc, None if cost is None else cc, **kw)
@@ -600,7 +636,11 @@ def simplex(
             (Gp.reshape(nchunk, chunk, R, N), tp.reshape(nchunk, chunk, R), cp.reshape(nchunk, chunk, N)),
         )
         out = tuple(o.reshape((nchunk * chunk,) + o.shape[2:]) for o in out)
-    return SimplexResult(*(o[:P] for o in out))
+    out = SimplexResult(*(o[:P] for o in out))
+    if plain is not None:  # the careful answer only where the ordinary one has no verdict
+        use = unfinished(plain.status)
+        out = SimplexResult(*(jnp.where(use.reshape((P,) + (1,) * (a.ndim - 1)), a, b) for a, b in zip(out, plain)))
+    return out
 
 
 @functools.partial(jax.jit, static_argnames=("chunk", "max_iter", "bland_after", "tol_items"))

@@ -171,3 +171,64 @@ def test_directions_do_not_depend_on_the_lanes():
         np.testing.assert_array_equal(np.asarray(r.status), status)
         np.testing.assert_array_equal(np.asarray(r.iterations), np.asarray(runs[0].iterations))
         np.testing.assert_allclose(np.asarray(r.value), np.asarray(runs[0].value), rtol=1e-12)
+
+
+def test_a_careful_optimum_whose_tableau_values_drifted_is_solved_afresh_from_its_basis():
+    """The tableau is never refactorised, so its basic values can drift while the basis stays right: the
+    careful re-solve's check then solves them afresh from the basis and keeps the optimum (HiGHS's value),
+    where the ordinary check says NUMERICAL; a basis that is not feasible is NUMERICAL either way."""
+    import jax
+
+    from afc_jax._lp import _primal_check, simplex
+
+    rng = np.random.default_rng(3)
+    R, N = 6, 14
+    G = rng.normal(size=(R, N))
+    t = G @ (np.abs(rng.normal(size=N)) * (rng.random(N) < 0.5))
+    ref = linprog(np.ones(N), A_eq=G, b_eq=t, bounds=(0, None), method="highs")
+
+    def check(xb, basis, refine):
+        st, value, _ = _primal_check(G[None], t[None], basis[None], xb[None], np.array([int(OPTIMAL)]),
+                                     np.ones((1, N)), 1e-7, refine)  # fmt: skip
+        return int(st[0]), float(value[0])
+
+    with jax.enable_x64(True):
+        r = simplex(G[None], t[None])
+        basis, lam = np.asarray(r.basis[0]), np.asarray(r.lam[0])
+        assert int(r.status[0]) == OPTIMAL and (basis >= 0).all()
+        for refine in (False, True):
+            assert check(lam[basis], basis, refine) == (OPTIMAL, pytest.approx(ref.fun, rel=1e-12))
+        drifted = lam[basis] * (1 + 1e-5)
+        assert check(drifted, basis, False)[0] == NUMERICAL
+        assert check(drifted, basis, True) == (OPTIMAL, pytest.approx(ref.fun, rel=1e-12))
+        for j in range(N):  # a wrong basis: one column swapped for another, whose values go negative
+            bs = basis.copy()
+            bs[0] = j
+            if j in basis or np.linalg.solve(G[:, bs], t).min() > -1e-3:
+                continue
+            assert check(lam[basis], bs, True)[0] == NUMERICAL
+            break
+        else:
+            raise AssertionError("no infeasible basis found")
+
+
+def test_careful_settings_keep_the_ordinary_answer_where_they_fail():
+    """The careful re-solve (Bland's rule from the first pivot, a stricter pivot tolerance) ended these
+    three programs (the first kind of a 3D scene with a mesh, found by a random search) on a nearly
+    singular basis after 273-616 pivots, NUMERICAL, where the ordinary settings finish in about 25: it
+    now keeps the ordinary answer where that has a verdict."""
+    import jax
+
+    from afc_jax._lp import simplex_directions
+    from conftest import ROOT
+
+    data = np.load(ROOT / "tests" / "data" / "careful_mesh_programs.npz")
+    G, t = data["G"], data["t"]  # (2, 30, 192), (2, 12, 30)
+    with jax.enable_x64(True):
+        res = simplex_directions(G, t, careful=True)
+    status, value = np.asarray(res.status), np.asarray(res.value)
+    assert (status == OPTIMAL).all()
+    for p in range(2):
+        for k in range(12):
+            ref = linprog(np.ones(G.shape[2]), A_eq=G[p], b_eq=t[p, k], bounds=(0, None), method="highs")
+            assert ref.status == 0 and value[p, k] == pytest.approx(ref.fun, rel=1e-7)
