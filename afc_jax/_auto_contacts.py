@@ -219,7 +219,7 @@ def _contacts_3d(shapes, tol) -> list[tuple]:
     out = []
     for (a, b), found in pairs.items():
         n = np.mean([x[1] for x in found], axis=0)
-        n /= np.linalg.norm(n)
+        n = _face_normal(shapes[a], shapes[b], n / np.linalg.norm(n), np.mean([x[0] for x in found], axis=0), tol)
         flat = len(found) > 1 or any(_end_on(shapes[k], n, found[0][0], tol) for k in (a, b))
         pts = _patch(shapes[a], shapes[b], np.array([x[0] for x in found]), n, tol) if flat else None
         if pts is None:
@@ -230,6 +230,19 @@ def _contacts_3d(shapes, tol) -> list[tuple]:
             if not any(x[0] == a and x[1] == b and np.linalg.norm(x[2] - p) <= tol for x in out):
                 out.append((a, b, np.asarray(p, float), nn))
     return out
+
+
+def _face_normal(A: Shape, B: Shape, n: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """The exact normal (into A) of a face of A or B that lies in the contact plane (through ``c``, within
+    ``tol``, and within 14 mrad of MuJoCo's normal ``n``), else ``n``. MuJoCo's normal of a turned mesh on
+    a box was 1.3 mrad off, enough that the patch's far corners left the plane (3 contacts, not 4)."""
+    best, cos = n, 1 - 1e-4
+    for X, sign in ((A, -1.0), (B, 1.0)):  # A's outward normal there is -n, B's is n
+        for row in X.planes():
+            m = sign * row[:-1]
+            if float(m @ n) > cos and abs(float(row[:-1] @ c - row[-1])) <= tol:
+                best, cos = m / np.linalg.norm(m), float(m @ n)
+    return best
 
 
 def _patch(A: Shape, B: Shape, pts: np.ndarray, n: np.ndarray, tol: float):

@@ -365,6 +365,32 @@ def test_mujoco_sees_the_shapes_in_the_scenes_own_units():
         assert key_ours(afc_jax.check(moved)) == key_ours(r0)
 
 
+def test_a_turned_mesh_on_a_box_keeps_its_four_corners():
+    """A convex mesh resting on a box face, turned: MuJoCo's contact normal was 1.3 mrad off the face's, so
+    the patch's far corners left the contact plane and only MuJoCo's 3 points were kept. The normal is now
+    the face's own (found by a random search of turned mesh scenes in other units)."""
+    data = json.loads((ROOT / "tests" / "data" / "mesh_on_box_turned.json").read_text())
+    scene, Q = data["scene"], np.asarray(data["turn"])
+    base = afc_jax.parse_scene(scene)
+    assert base.r == 4
+    ref = sorted(map(tuple, np.round(base.contact_points, 6)))
+    for s, shift in [(1.0, np.zeros(3)), (731.3, np.array([-14.4, -13.6, -9.4]))]:
+        moved = copy.deepcopy(scene)
+        for o in moved["objects"]:
+            sh = o["shape"]
+            if sh["type"] == "mesh":
+                sh["vertices"] = (s * np.asarray(sh["vertices"]) @ Q.T + shift).tolist()
+            else:
+                o["position"] = (s * Q @ o["position"] + shift).tolist()
+                sh["size"], sh["rotation"] = [s * v for v in sh["size"]], Q.tolist()
+        for f in moved["fingers"]:
+            f["direction"] = (Q @ f["direction"]).tolist()
+        m = afc_jax.parse_scene(moved)
+        assert m.r == 4, s
+        assert sorted(map(tuple, np.round(((m.contact_points - shift) / s) @ Q, 6))) == ref
+        assert np.allclose(m.contact_normals @ Q, base.contact_normals[0], atol=1e-9)
+
+
 BAD = [
     ({"type": "polygon", "vertices": [[0, 0], [0, 1], [1, 0]]}, "objects[0].shape.vertices", "clockwise"),
     (
