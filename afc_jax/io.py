@@ -75,6 +75,9 @@ def _parse(
         return Record(file, index, scene=parse_scene(obj, base), raw=obj if keep_raw else None)
     except SceneError as e:
         return Record(file, index, error=f"scene {index}: {e}", raw=obj if keep_raw else None)
+    except Exception as e:  # noqa: BLE001 (a bug, here or in shapely, trimesh, MuJoCo: this scene only)
+        error = f"scene {index}: internal error while reading it, please report it: {type(e).__name__}: {e}"
+        return Record(file, index, error=error, raw=obj if keep_raw else None)
 
 
 def _read_text(path: str | Path) -> tuple[str, str, bool]:

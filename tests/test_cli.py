@@ -67,6 +67,26 @@ def test_bundled_batch_with_errors(capsys):
     assert sum("error" in o for o in out) == 3 and len(out) == len(lines) == len(EXPECTED) + 3
 
 
+def test_an_internal_error_in_one_scene_leaves_the_others_their_answers(capsys, monkeypatch):
+    """An unexpected exception while reading one scene (a 2D disc on a box raised AttributeError from
+    shapely in a fresh process) is reported on that scene's row; the other scenes are answered."""
+    import afc_jax.io as io
+
+    parse = io.parse_scene
+
+    def flaky(obj, base=None):
+        if len(obj.get("objects", [])) == 3:
+            raise AttributeError("module 'shapely' has no attribute 'ops'")
+        return parse(obj, base)
+
+    monkeypatch.setattr(io, "parse_scene", flaky)
+    rc = main(["check", "--json", "--no-distance", str(ROOT / "examples" / "batch_with_errors.jsonl")])
+    out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    internal = [o for o in out if "internal error" in o.get("error", "")]
+    assert rc == 1 and internal and "AttributeError: module 'shapely'" in internal[0]["error"]
+    assert any("first_kind" in o for o in out) and len(out) == len(EXPECTED) + 3
+
+
 def test_console_script_quick_exit_keeps_every_output(tmp_path):
     """The console script ends without interpreter teardown (``afc_jax.cli.run``): what it printed to a
     pipe, the exit status of a batch with bad scenes, the compilation cache it filled and a sweep's files
