@@ -115,7 +115,7 @@ class Shape:
                     f"the ray from the mass centre along {u.round(6).tolist()} leaves the surface "
                     f"{_count(hits, self.size)} times (not star-shaped about its mass centre): give point and normal",
                 )
-            k = int(np.argmax(t <= hits[0] * (1 + 1e-9)))  # at an edge or corner the first facet (as ray_exit)
+            k = int(_surface.first_hit(t, xp=np))
             return o + t[k] * u, normals[k]
         return tuple(np.asarray(x) for x in _surface.ray_exit(self.surface, 0, o, u, xp=np))
 

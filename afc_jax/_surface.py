@@ -103,6 +103,10 @@ def ray_facets(facets, mask, o, u, xp=jnp):
     return xp.where(hit, t, xp.inf), inward
 
 
+TIE = 1e-9
+"""Ray hits within this relative distance of each other are one hit (so rounding does not choose)."""
+
+
 def ray_cylinder(centre, axis, radius, half_height, o, u, xp=jnp):
     """Exit of the ray o + t u from the solid cylinder; (t, inward normal)."""
     w = o - centre
@@ -113,7 +117,7 @@ def ray_cylinder(centre, axis, radius, half_height, o, u, xp=jnp):
     t_side = xp.where(upp > _EPS, _far_root(_dot(up, wp, xp) / safe, (_dot(wp, wp, xp) - radius**2) / safe, xp), xp.inf)
     t_cap = xp.where(ua > _EPS, (half_height - wa) / xp.where(ua > _EPS, ua, 1.0), xp.inf)
     t_cap = xp.where(ua < -_EPS, (-half_height - wa) / xp.where(ua < -_EPS, ua, 1.0), t_cap)
-    on_cap = t_cap <= t_side * (1 + 1e-9)  # at the rim the cap, whatever the rounding
+    on_cap = t_cap <= t_side * (1 + TIE)  # at the rim the cap, whatever the rounding
     t = xp.minimum(t_side, t_cap)
     radial = wp + t[..., None] * up
     n_side = -radial / xp.maximum(radius, _EPS)[..., None]
@@ -121,11 +125,17 @@ def ray_cylinder(centre, axis, radius, half_height, o, u, xp=jnp):
     return t, xp.where(on_cap[..., None], n_cap, n_side)
 
 
+def first_hit(t, xp=jnp):
+    """Index of the facet a ray leaves by, from its hit distances ``t`` (inf where none): the first one
+    within ``TIE`` of the nearest (at an edge or corner, the first facet, whatever the units' rounding)."""
+    return xp.argmax(t <= xp.min(t) * (1 + TIE))
+
+
 def ray_exit(surf: Surfaces, obj, o, u, xp=jnp):
     """Where the ray from ``o`` along unit ``u`` leaves object ``obj``: (point, inward unit normal)."""
     t_r, n_r = ray_round(surf.centre[obj], surf.radius[obj], o, u, xp)
     t_f, n_f = ray_facets(surf.facets[obj], surf.facet_mask[obj], o, u, xp)
-    k = xp.argmax(t_f <= xp.min(t_f) * (1 + 1e-9))  # at an edge or corner the first facet, whatever the rounding
+    k = first_hit(t_f, xp)
     t_f, n_f = t_f[k], n_f[k]
     t_c, n_c = ray_cylinder(surf.centre[obj], surf.axis[obj], surf.radius[obj], surf.half_height[obj], o, u, xp)
     kind = surf.kind[obj]
