@@ -204,7 +204,34 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
     _, T, basis, _, status, _, it, _ = jax.lax.while_loop(cond, step, state)
 
     status, value, lam = _primal_check(Gs, ts, basis.T, T[:R, N, :].T, status, c[0].T, tol_res, refine)
+    status = _primal_certificate(Gs, ts, basis.T, status, tol_res, tol_feas)
     return status, value, lam, it, basis.T
+
+
+def _basis_matrix(Gs, basis):
+    """(B, R, R): column i is the column of row i's basic variable (e_i for an artificial, basis -1)."""
+    R, N = Gs.shape[1:]
+    cols = jnp.take_along_axis(Gs, jnp.clip(basis, 0, N - 1)[:, None, :], axis=2)
+    return jnp.where((basis >= 0)[:, None, :], cols, jnp.eye(R, dtype=Gs.dtype))
+
+
+def _primal_certificate(Gs, ts, basis, status, tol_res, tol_feas):
+    """An INFEASIBLE verdict of phase I must come with its Farkas certificate, as in the dual engine: the
+    phase-I duals y (B^T y = c_B, 1 for a basic artificial, 0 for a structural) must satisfy
+    y^T G <= 1e-7 |y|_1 and y^T t >= 1e-9 |y|_1 on the equilibrated data; else the program is NUMERICAL.
+    A basis without artificials has y = 0: no certificate. (Rounding once ended phase I of a feasible program
+    of a scene with a mass ratio of 3e4 on such a basis with a positive phase-I objective, and it was reported
+    infeasible.)"""
+    bad = status == INFEASIBLE
+
+    def certify(status):
+        y = _linalg_solve(jnp.swapaxes(_basis_matrix(Gs, basis), 1, 2), (basis < 0).astype(Gs.dtype))
+        uG = jnp.max(jnp.sum(y[:, :, None] * Gs, axis=1), axis=1)
+        size = jnp.sum(jnp.abs(y), axis=1)
+        ok = (uG <= tol_res * size) & (jnp.sum(y * ts, axis=1) >= tol_feas * size) & (size > 0) & jnp.isfinite(size)
+        return jnp.where(bad & ~ok, NUMERICAL, status)
+
+    return jax.lax.cond(jnp.any(bad), certify, lambda s: s, status)
 
 
 def _primal_check(Gs, ts, basis, xb, status, cost, tol_res, refine=False):
@@ -227,9 +254,7 @@ def _primal_check(Gs, ts, basis, xb, status, cost, tol_res, refine=False):
 
         def afresh(xb):
             structural = basis >= 0
-            cols = jnp.take_along_axis(Gs, jnp.clip(basis, 0, N - 1)[:, None, :], axis=2)  # (B, R, R)
-            Bm = jnp.where(structural[:, None, :], cols, jnp.eye(R, dtype=Gs.dtype))
-            y = _linalg_solve(Bm, jnp.asarray(ts))
+            y = _linalg_solve(_basis_matrix(Gs, basis), jnp.asarray(ts))
             y = jnp.where(structural, jnp.maximum(y, 0.0), 0.0)
             return jnp.where((redo & jnp.all(jnp.isfinite(y), axis=1))[:, None], y, xb)
 
@@ -488,11 +513,14 @@ def simplex_directions(
     each from the basis the previous one ended with (``_dual_lanes``); every optimal vertex is checked
     against the equations and every infeasibility against its Farkas certificate, in float64 on the
     original data (``NUMERICAL`` where a check fails). ``careful`` solves each (G, t_k) on its own with the
-    primal engine's careful settings (:func:`simplex`), the fallback for programs without a verdict.
+    primal engine's careful settings (:func:`simplex`), the fallback for programs without a verdict, and
+    keeps the ordinary answer where it is a verdict (a scene solved again carefully keeps the verdicts it
+    had: the careful settings once reported infeasible a program that the dual method had solved).
     """
     P, R, N = G.shape
     K = t.shape[1]
-    if careful:
+    if careful:  # the ordinary answers where they are verdicts, the careful primal ones for the rest
+        first = simplex_directions(G, t, chunk=chunk, max_iter=max_iter, bland_after=bland_after, tol=tol, cost=cost)
         out = simplex(
             jnp.broadcast_to(G[:, None], (P, K, R, N)).reshape(-1, R, N),
             t.reshape(-1, R),
@@ -500,7 +528,9 @@ def simplex_directions(
             tol=tol,
             cost=None if cost is None else jnp.broadcast_to(cost[:, None], (P, K, N)).reshape(-1, N),
         )
-        return DirectionsResult(out.status.reshape(P, K), out.value.reshape(P, K), out.iterations.reshape(P, K))
+        use = unfinished(first.status)
+        careful_out = (out.status.reshape(P, K), out.value.reshape(P, K), out.iterations.reshape(P, K))
+        return DirectionsResult(*(jnp.where(use, b, a) for a, b in zip(first, careful_out)))
     tol = {**default_tolerances(G.dtype), **(tol or {})}
     max_iter = int(max_iter if max_iter is not None else 10 * (R + N) + 50)
     bland_after = int(bland_after if bland_after is not None else 2 * (R + N))

@@ -232,3 +232,35 @@ def test_careful_settings_keep_the_ordinary_answer_where_they_fail():
         for k in range(12):
             ref = linprog(np.ones(G.shape[2]), A_eq=G[p], b_eq=t[p, k], bounds=(0, None), method="highs")
             assert ref.status == 0 and value[p, k] == pytest.approx(ref.fun, rel=1e-7)
+
+
+def test_an_infeasible_verdict_of_the_primal_engine_needs_its_farkas_certificate():
+    """Phase I of this feasible program (the first kind of one object of a 3D scene with a mass ratio of
+    3e4, as built under jit) once ended on a basis without artificials whose phase-I objective had drifted
+    above the tolerance, and it was reported INFEASIBLE: its certificate y (B^T y = c_B) is then 0. Such a
+    verdict is NUMERICAL, the careful settings solve it (HiGHS's value), and an infeasible program with a
+    real certificate stays INFEASIBLE."""
+    import jax
+
+    from afc_jax._lp import _primal_certificate, simplex
+    from conftest import ROOT
+
+    data = np.load(ROOT / "tests" / "data" / "phase1_drift_program.npz")
+    G, t = data["G"], data["t"]  # (15, 104), (12, 15): one G, the 12 directions
+    K, N = t.shape[0], G.shape[1]
+    refs = [linprog(np.ones(N), A_eq=G, b_eq=t[k], bounds=(0, None), method="highs") for k in range(K)]
+    assert all(r.status == 0 for r in refs)
+    with jax.enable_x64(True):
+        Gk = np.repeat(G[None], K, axis=0)
+        plain = jax.jit(simplex)(Gk, t)
+        careful = jax.jit(lambda G, t: simplex(G, t, careful=True))(Gk, t)
+        eye = np.eye(15)[None]  # a basis of structurals only (columns 0..14 of the identity)
+        args = (eye, t[:1], np.arange(15)[None], np.array([int(INFEASIBLE)]))
+        no_artificial = _primal_certificate(*map(jax.numpy.asarray, args), 1e-7, 1e-9)
+        real = simplex(np.array([[[1.0, 1.0]]]), np.array([[-1.0]]))
+    assert not (np.asarray(plain.status) == INFEASIBLE).any()
+    assert (np.asarray(careful.status) == OPTIMAL).all()
+    for k in range(K):
+        assert float(careful.value[k]) == pytest.approx(refs[k].fun, rel=1e-7)
+    assert np.asarray(no_artificial).tolist() == [NUMERICAL]
+    assert int(real.status[0]) == INFEASIBLE

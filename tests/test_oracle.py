@@ -90,3 +90,26 @@ def test_second_kind_implies_first(random_set):
     for r in reports:
         if r["second_kind"]["holds"]:
             assert r["first_kind"]["holds"]
+
+
+def test_a_scene_solved_again_carefully_keeps_its_verdicts():
+    """Objects of 0.08 g to 2.2 kg touching (a mass ratio of 3e4; found by a random search). In a batch whose
+    spare in-call re-solves were used up by other scenes, this scene was solved again with the careful
+    settings, and those reported one feasible program of the 2.2 kg object infeasible: its first kind
+    flipped. The careful re-solve keeps the ordinary verdicts, and the primal engine's infeasible verdicts
+    need a Farkas certificate."""
+    import json
+
+    import jax
+
+    from conftest import ROOT
+
+    scene = json.loads((ROOT / "tests" / "data" / "mass_ratio_scene.json").read_text())
+    ref = oracle(scene)
+    batch = afc_jax.pack([afc_jax.parse_scene(scene)] * 16, M=4, F=10, C=3)
+    with jax.enable_x64(True):
+        for careful in (False, True):
+            r = afc_jax.analyse_batch(batch, careful=careful)
+            assert bool(r.first_decided[0]) and bool(r.second_decided[0])
+            assert np.asarray(r.first_per_object[0]).tolist() == ref["per_object"] == [True] * 4, careful
+            assert bool(r.second_kind[0]) == ref["second_kind"]
