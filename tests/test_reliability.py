@@ -71,6 +71,7 @@ def test_misspelt_keys_are_errors_with_the_closest_name(path, bad_key, hint):
         (("objects", 0, "position"), [1e308, 1e308], "objects[0].position[0]", "outside what afc-jax solves"),
         (("objects", 0, "mass"), 1e-308, "objects[0].mass", "too small"),
         (("objects", 0, "mass"), 1e200, "objects[0].mass", "outside what afc-jax solves"),
+        (("objects", 1, "mass"), 1e-7, "objects[1].mass", "times lighter than objects[0]"),  # beyond 1e6
         (("fingers", 0, "point"), [float("inf"), -float("inf")], "fingers[0].point[0]", "finite"),
         (("friction_edges",), 10**6, "friction_edges", "<= 64"),
     ],
