@@ -197,16 +197,16 @@ MAX_MASS_RATIO = 1e6  # how many times heavier than the lightest object another 
 def _check_mass_ratio(mass, fields) -> None:
     """Refuse a scene whose masses span more than MAX_MASS_RATIO. Each contact's rows of A V hold terms in
     1 / m of both objects; with masses far apart the heavy side's terms fall to the size of the checks'
-    tolerances (1e-7 relative), and random searches found a wrong verdict at a span of 4.3e7 (docs/model.md)."""
+    tolerances (1e-7 relative), and random searches found a wrong verdict at a span of 4.2e7 (docs/model.md)."""
     lo = min(range(len(mass)), key=mass.__getitem__)
     hi = max(range(len(mass)), key=mass.__getitem__)
     if mass[hi] > MAX_MASS_RATIO * mass[lo]:
         raise SceneError(
             f"objects[{lo}].{fields[lo]}",
             f"{mass[lo]:.3g} is {mass[hi] / mass[lo]:.3g} times lighter than objects[{hi}] ({mass[hi]:.3g}); "
-            f"masses may differ by a factor of at most {MAX_MASS_RATIO:g} (beyond it float64 cannot resolve "
-            "the lighter object's share of the contact constraints): an object that much heavier acts as a "
-            "fixed one, so leave it out or treat the parts as separate scenes",
+            f"masses may differ by a factor of at most {MAX_MASS_RATIO:g} (beyond it the heavier object's terms in "
+            "the contact constraints fall below what float64 tolerances resolve): an object that much heavier "
+            "acts as a fixed one, so leave it out or treat the parts as separate scenes",
         )
 
 
