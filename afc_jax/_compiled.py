@@ -74,6 +74,11 @@ def enable_program_store(path: str | os.PathLike | None) -> bool:
     return True
 
 
+def store() -> Path | None:
+    """The folder of the program store, or None where it is off."""
+    return _store
+
+
 def _prune(store: Path, days: float = 30.0) -> None:
     """Remove stored programs not used for ``days`` (those of earlier afc-jax versions, shapes no longer
     analysed); each load marks its file as used."""
@@ -301,15 +306,63 @@ class ShapeCache:
         call it in their own thread, then run the program in a worker thread (``map_in_threads``)."""
         self._get(args, static)
 
-    def _get(self, args, static: dict):
+    def loader(self, *args, **static) -> Callable[[], bool] | None:
+        """A call that loads this shape's compiled executable from the program store without tracing or
+        compiling anything, and returns whether the shape is held then; None where the store keeps no
+        executable of it. The CLI makes these while it reads the scenes and runs them in a background thread
+        (a load releases the GIL), for shapes it expects to need: a shape not needed after all costs only
+        its load. Everything but the load itself runs here, in the calling thread: a thread that needs the
+        GIL often while another runs Python waits for it up to 5 ms each time."""
         leaves, tree = jax.tree.flatten(args)
-        key = (
+        key = self._key(leaves, tree, static)
+        exe = self._paths(key)[1]
+        if exe is None or not exe.exists():
+            return None
+
+        def load() -> bool:
+            with _compile_lock:
+                with _lock:
+                    if key in _programs:
+                        return True
+                entry = _load_executable(exe)
+                if entry is None:
+                    return False
+                with _lock:
+                    _programs[key] = entry
+                    while len(_programs) > MAX_PROGRAMS:
+                        _programs.popitem(last=False)
+            return True
+
+        return load
+
+    def _key(self, leaves, tree, static: dict) -> tuple:
+        return (
             self.name,
             tuple(sorted(static.items())),
             tree,
             tuple(_leaf_key(x) for x in leaves),
             bool(jax.config.jax_enable_x64),
         )
+
+    def _paths(self, key) -> tuple[Path | None, Path | None]:
+        """Where the store keeps this shape's traced program and its compiled executable (None: not kept;
+        the executable only for a one-device backend, where it is loaded)."""
+        store = _store
+        if not self.exportable or store is None:
+            return None, None
+        text = repr((key, jax.__version__, jax.lib.__version__, jax.default_backend(), _source_digest()))
+        if " at 0x" in text:  # a part of the name is not stable across processes
+            return None, None
+        stem = self.name.replace(" ", "_")
+        program = store / f"{stem}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
+        exe = None
+        if len(jax.devices()) == 1:
+            exe = store / f"{stem}-{hashlib.sha256((text + _machine_tag()).encode()).hexdigest()[:32]}.xla"
+        return program, exe
+
+    def _get(self, args, static: dict):
+        leaves, tree = jax.tree.flatten(args)
+        key = self._key(leaves, tree, static)
         with _lock:
             entry = _programs.pop(key, None)
             if entry is not None:
@@ -327,18 +380,11 @@ class ShapeCache:
         return leaves, entry
 
     def _entry(self, key, static: dict, tree, leaves) -> Callable:
-        store = _store
-        if self.exportable and store is not None:
-            text = repr((key, jax.__version__, jax.lib.__version__, jax.default_backend(), _source_digest()))
-            if " at 0x" not in text:  # every part of the name is stable across processes
-                stem = self.name.replace(" ", "_")
-                name = f"{stem}-{hashlib.sha256(text.encode()).hexdigest()[:32]}.jaxexp"
-                exe = None
-                if len(jax.devices()) == 1:  # an executable is kept for a one-device backend only (loaded there)
-                    exe = store / f"{stem}-{hashlib.sha256((text + _machine_tag()).encode()).hexdigest()[:32]}.xla"
-                entry = _stored_entry(self.fn, static, tree, leaves, store / name, exe)
-                if entry is not None:
-                    return entry
+        program, exe = self._paths(key)
+        if program is not None:
+            entry = _stored_entry(self.fn, static, tree, leaves, program, exe)
+            if entry is not None:
+                return entry
         jitted = jax.jit(functools.partial(self.fn, **static))
         compiled = jitted.lower(*jax.tree.unflatten(tree, leaves)).compile()  # here, not at the first run
         return lambda leaves: compiled(*jax.tree.unflatten(tree, leaves))

@@ -210,6 +210,23 @@ def _check_mass_ratio(mass, fields) -> None:
         )
 
 
+def scene_sizes(data: Any) -> tuple[int, int, int, int, int] | None:
+    """``(dim, edges_per_contact, m, n, r)`` of a scene in the scene format as its JSON gives them, without
+    validating it: what the chunks of a batch depend on, known before the (slower) :func:`parse_scene`. None
+    where they cannot be read off (automatic object contacts, a field of the wrong type)."""
+    if isinstance(data, dict) and "scene" in data and "objects" not in data:
+        data = data["scene"]
+    if not isinstance(data, dict):
+        return None
+    dim, h = data.get("dim"), data.get("friction_edges", 8)
+    objects, fingers, contacts = data.get("objects"), data.get("fingers", []), data.get("object_contacts", [])
+    if type(dim) is not int or dim not in (2, 3) or type(h) is not int:
+        return None
+    if not (isinstance(objects, list) and objects and isinstance(fingers, list) and isinstance(contacts, list)):
+        return None
+    return dim, (2 if dim == 2 else h), len(objects), len(fingers), len(contacts)
+
+
 def parse_scene(data: Any, base_dir: str | Path | None = None) -> Scene:
     """Validate one scene in the scene format of ``docs/model.md`` (a dict) and return a :class:`Scene`.
 
@@ -404,60 +421,63 @@ def pack(
     C = C if C is not None else max(s.r for s in scenes)
     if F + C == 0:
         F = 1  # one masked finger slot: the LPs need at least one column (no contact: no AFC)
-    B, d, k = len(scenes), dim, (1 if dim == 2 else 3)
-    pos = np.zeros((B, M, d))
-    mass = np.ones((B, M))
-    iner = np.tile(np.eye(k), (B, M, 1, 1))
-    omask = np.zeros((B, M), bool)
-    fo = np.zeros((B, F), np.int32)
-    fp = np.zeros((B, F, d))
-    fn = np.zeros((B, F, d))
-    fn[..., 0] = 1
-    fm = np.zeros((B, F))
-    fmask = np.zeros((B, F), bool)
-    co = np.zeros((B, C, 2), np.int32)
-    co[..., 1] = min(1, M - 1)
-    cp = np.zeros((B, C, d))
-    cn = np.zeros((B, C, d))
-    cn[..., 0] = 1
-    cm = np.zeros((B, C))
-    cmask = np.zeros((B, C), bool)
+    a = _blank(len(scenes), dim, M, F, C)
     for b, s in enumerate(scenes):
         if s.m > M or s.n > F or s.r > C:
             raise ValueError(f"pack: scene {b} has (m, n, r) = {(s.m, s.n, s.r)}, larger than the padding {(M, F, C)}")
-        pos[b, : s.m] = s.positions
-        mass[b, : s.m] = s.masses
-        iner[b, : s.m] = s.inertias
-        omask[b, : s.m] = True
-        fo[b, : s.n] = s.finger_objects
-        fp[b, : s.n] = s.finger_points
-        fn[b, : s.n] = s.finger_normals
-        fm[b, : s.n] = s.finger_mu
-        fmask[b, : s.n] = True
-        co[b, : s.r] = s.contact_objects
-        cp[b, : s.r] = s.contact_points
-        cn[b, : s.r] = s.contact_normals
-        cm[b, : s.r] = s.contact_mu
-        cmask[b, : s.r] = True
-    f = lambda x: np.asarray(x, dtype)  # noqa: E731
-    return SceneBatch(
-        positions=f(pos),
-        masses=f(mass),
-        inertias=f(iner),
-        object_mask=omask,
-        finger_objects=fo,
-        finger_points=f(fp),
-        finger_normals=f(fn),
-        finger_mu=f(fm),
-        finger_mask=fmask,
-        contact_objects=co,
-        contact_points=f(cp),
-        contact_normals=f(cn),
-        contact_mu=f(cm),
-        contact_mask=cmask,
-        dim=dim,
-        friction_edges=h,
+        a["positions"][b, : s.m] = s.positions
+        a["masses"][b, : s.m] = s.masses
+        a["inertias"][b, : s.m] = s.inertias
+        a["object_mask"][b, : s.m] = True
+        a["finger_objects"][b, : s.n] = s.finger_objects
+        a["finger_points"][b, : s.n] = s.finger_points
+        a["finger_normals"][b, : s.n] = s.finger_normals
+        a["finger_mu"][b, : s.n] = s.finger_mu
+        a["finger_mask"][b, : s.n] = True
+        a["contact_objects"][b, : s.r] = s.contact_objects
+        a["contact_points"][b, : s.r] = s.contact_points
+        a["contact_normals"][b, : s.r] = s.contact_normals
+        a["contact_mu"][b, : s.r] = s.contact_mu
+        a["contact_mask"][b, : s.r] = True
+    return _batch(a, dim, h, dtype)
+
+
+def blank_batch(dim: int, h: int, B: int, M: int, F: int, C: int, dtype=np.float64) -> SceneBatch:
+    """A batch of ``B`` empty slots with the arrays' shapes and dtypes of ``pack(..., M=M, F=F, C=C)`` for
+    scenes of this ``dim`` and ``edges_per_contact`` ``h`` (every mask False): names a compiled shape."""
+    return _batch(_blank(B, dim, M, F if F + C else 1, C), dim, h, dtype)
+
+
+def _blank(B: int, d: int, M: int, F: int, C: int) -> dict[str, np.ndarray]:
+    """The padding of ``pack``: what an empty slot holds (unit masses and inertias, unit normals)."""
+    k = 1 if d == 2 else 3
+    a = dict(
+        positions=np.zeros((B, M, d)),
+        masses=np.ones((B, M)),
+        inertias=np.tile(np.eye(k), (B, M, 1, 1)),
+        object_mask=np.zeros((B, M), bool),
+        finger_objects=np.zeros((B, F), np.int32),
+        finger_points=np.zeros((B, F, d)),
+        finger_normals=np.zeros((B, F, d)),
+        finger_mu=np.zeros((B, F)),
+        finger_mask=np.zeros((B, F), bool),
+        contact_objects=np.zeros((B, C, 2), np.int32),
+        contact_points=np.zeros((B, C, d)),
+        contact_normals=np.zeros((B, C, d)),
+        contact_mu=np.zeros((B, C)),
+        contact_mask=np.zeros((B, C), bool),
     )
+    a["finger_normals"][..., 0] = 1
+    a["contact_objects"][..., 1] = min(1, M - 1)
+    a["contact_normals"][..., 0] = 1
+    return a
+
+
+def _batch(a: dict[str, np.ndarray], dim: int, h: int, dtype) -> SceneBatch:
+    floats = ("positions", "masses", "inertias", "finger_points", "finger_normals", "finger_mu", "contact_points",
+              "contact_normals", "contact_mu")  # fmt: skip
+    arrays = {k: np.asarray(v, dtype) if k in floats else v for k, v in a.items()}
+    return SceneBatch(**arrays, dim=dim, friction_edges=h)
 
 
 def _pow2(x: int, low: int) -> int:
@@ -497,7 +517,7 @@ def _compilation_cache_configured() -> bool:
     return bool(jax.config.jax_compilation_cache_dir)
 
 
-def split_kinds(key: tuple, scenes: Sequence[Scene]) -> bool:
+def split_kinds(key: tuple, scenes: Sequence) -> bool:
     """Whether a group of ``scenes`` padded to ``key`` solves its first- and second-kind programs apart
     (each at its own row count, ``afc_jax._afc.analyse_batch_impl``) or in one call padded to the larger.
     Apart is faster to run and slower to compile (by about ``SPLIT_COMPILE_SECONDS`` where nothing serves
@@ -515,8 +535,9 @@ def split_kinds(key: tuple, scenes: Sequence[Scene]) -> bool:
     return extra > saved
 
 
-def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[int]]:
-    """Group scene indices by padded shape key ``(dim, edges, M, F, C)``.
+def group(scenes: Sequence, *, min_group: int = 512) -> dict[tuple, list[int]]:
+    """Group scene indices by padded shape key ``(dim, edges, M, F, C)`` (scenes: anything with the
+    :class:`Scene` attributes ``dim``, ``edges_per_contact``, ``m``, ``n`` and ``r``).
 
     Sizes are bucketed (:func:`bucket_size`); then buckets of one (dim, edges) are merged, the merge that
     costs least first, for as long as the time it adds to solving their scenes at the larger, elementwise
@@ -541,6 +562,15 @@ def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[
         return out
     groups = [(key, idx) for key, idx in exact.items()]
     cost = lambda key, n: n * solve_seconds(key)  # noqa: E731
+    pairs: dict[tuple, tuple] = {}  # (ki, ni, kj, nj) -> (extra, km): each pair's cost is worked out once
+
+    def merge_cost(ki, ni, kj, nj):
+        got = pairs.get((ki, ni, kj, nj))
+        if got is None:
+            km = ki[:2] + tuple(max(ki[d], kj[d]) for d in (2, 3, 4))
+            got = pairs[ki, ni, kj, nj] = (cost(km, ni + nj) - cost(ki, ni) - cost(kj, nj), km)
+        return got
+
     while True:
         best = None
         for i in range(len(groups)):
@@ -548,8 +578,7 @@ def group(scenes: Sequence[Scene], *, min_group: int = 512) -> dict[tuple, list[
                 (ki, ii), (kj, ij) = groups[i], groups[j]
                 if ki[:2] != kj[:2]:
                     continue
-                km = ki[:2] + tuple(max(ki[d], kj[d]) for d in (2, 3, 4))
-                extra = cost(km, len(ii) + len(ij)) - cost(ki, len(ii)) - cost(kj, len(ij))
+                extra, km = merge_cost(ki, len(ii), kj, len(ij))
                 if extra < COMPILE_SECONDS and (best is None or extra < best[0]):
                     best = (extra, i, j, km)
         if best is None:

@@ -7,19 +7,21 @@ Scenes are grouped by bucketed shape (``_scene.group``), padded, and sent throug
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import jax
 import numpy as np
 
 from ._afc import AFCResult, analyse_batch_impl
-from ._compiled import ShapeCache
+from ._compiled import ShapeCache, store as _compiled_store
 from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
 from ._contacts import model_sizes
 from ._driver import solve_with_careful_rerun
 from ._lp import OPTIMAL, Status, unfinished
-from ._scene import Scene, SceneError, group, pack, parse_scene, program_bytes, split_kinds
+from ._scene import Scene, SceneError, blank_batch, group, pack, parse_scene, program_bytes, split_kinds
 
 CHUNK_SCENES = 4096
 _analyse_job = ShapeCache(analyse_batch_impl, "analyse", exportable=True)
@@ -45,6 +47,43 @@ def _chunk_size(n: int, chunk_scenes: int, per_scene_bytes: int = 0) -> int:
     while b < n and b < cap:
         b *= 2
     return min(b, cap)
+
+
+MAX_ANTICIPATED = 8  # shapes ``Analyser.anticipate`` loads at most (of the 16 that ``_compiled`` holds)
+
+
+class _Sizes(NamedTuple):
+    """What the chunk plan needs of a scene (``_scene.group``, ``split_kinds``, ``program_bytes``)."""
+
+    dim: int
+    edges_per_contact: int
+    m: int
+    n: int
+    r: int
+
+
+def _plan(scenes: Sequence, threads: int, chunk_scenes: int) -> list[tuple[tuple, list[int], int, bool]]:
+    """``(key, part, size, split)`` per chunk of ``scenes`` (anything with dim, edges_per_contact, m, n, r):
+    grouped by padded shape ``key`` (``_scene.group``), each group in chunks of one ``size`` (``part``: the
+    positions of the chunk's scenes, at most ``size``), so that each shape is traced and compiled once: a
+    power of two for small groups (few sizes across calls), else equal chunks, a multiple of the threads in
+    number and of 16 scenes in size. ``split``: whether the group solves its two kinds apart
+    (``_scene.split_kinds``)."""
+    out = []
+    for key, members in group(scenes).items():
+        dim, h, M, F, C = key
+        split = split_kinds(key, [scenes[k] for k in members])
+        per = program_bytes(dim, M, F, C, h)
+        n, cap = len(members), max(1, min(chunk_scenes, BATCH_BYTES // max(per, 1)))
+        if n < 512:  # one chunk (a power of two) unless memory says otherwise, then chunks of one
+            # size: a second shape to compile would cost more than the second thread saves
+            step = _chunk_size(n, chunk_scenes, per)
+        else:
+            k = threads * -(-(-(-n // cap)) // threads)  # a multiple of the threads
+            step = min(cap, -(-(-(-n // k)) // 16) * 16)
+        for start in range(0, n, step):
+            out.append((key, members[start : start + step], step, split))
+    return out
 
 
 _SUMMARY = (
@@ -115,36 +154,54 @@ class Analyser:
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
+        self._preload: threading.Thread | None = None
 
     def add(self, scene: Scene) -> int:
         self.scenes.append(scene)
         return len(self.scenes) - 1
 
     def _batches(self, idx: list[int]):
-        """``(part, batch, split)`` for ``scenes[idx]``: grouped by padded shape (``_scene.group``), each
-        group in chunks of one size (the last padded with its first scene), so that each shape is traced
-        and compiled once: a power of two for small groups (few sizes across calls), else equal chunks, a
-        multiple of the threads in number and of 16 scenes in size. ``split``: whether the group solves
-        its two kinds apart (``_scene.split_kinds``)."""
-        for key, members in group([self.scenes[k] for k in idx]).items():
+        """``(part, batch, split)`` for ``scenes[idx]``, in the chunks of :func:`_plan` (each chunk's last
+        slots padded with its first scene: one shape per group)."""
+        for key, part, size, split in _plan([self.scenes[k] for k in idx], self.threads, self.chunk_scenes):
             dim, h, M, F, C = key
-            members = [idx[j] for j in members]
-            split = split_kinds(key, [self.scenes[k] for k in members])
-            per = program_bytes(dim, M, F, C, h)
-            n, cap = len(members), max(1, min(self.chunk_scenes, BATCH_BYTES // max(per, 1)))
-            if n < 512:  # one chunk (a power of two) unless memory says otherwise, then chunks of one
-                # size: a second shape to compile would cost more than the second thread saves
-                step = _chunk_size(n, self.chunk_scenes, per)
-                sizes = [step] * -(-n // step)
-            else:
-                k = self.threads * -(-(-(-n // cap)) // self.threads)  # a multiple of the threads
-                step = min(cap, -(-(-(-n // k)) // 16) * 16)
-                sizes = [step] * -(-n // step)
-            for start, size in zip(range(0, n, step), sizes):
-                part = members[start : start + step]
-                chunk = [self.scenes[j] for j in part]
-                chunk += [chunk[0]] * (size - len(part))  # same shape
-                yield part, pack(chunk, M=M, F=F, C=C), split
+            part = [idx[j] for j in part]
+            chunk = [self.scenes[j] for j in part]
+            chunk += [chunk[0]] * (size - len(part))  # same shape
+            yield part, pack(chunk, M=M, F=F, C=C), split
+
+    def anticipate(self, sizes: Sequence[tuple | None]) -> threading.Thread | None:
+        """Start loading, in a background thread, the stored executables of the shapes that scenes of
+        these ``(dim, edges_per_contact, m, n, r)`` sizes will need (None: not known before the scene is
+        validated), so that the loads (0.3-0.8 s a shape) overlap the reading and validation that follows
+        (a load releases the GIL). Nothing is traced or compiled: a shape without a stored executable, or
+        one not needed after all (a scene that turns out to be invalid can change the chunks), costs at most
+        a load. For the CLI, which knows every scene's sizes from its JSON before validating them."""
+        known = [_Sizes(*s) for s in sizes if s is not None]
+        if not known or _compiled_store() is None:
+            return None
+        shapes = []
+        for key, part, size, split in _plan(known, self.threads, self.chunk_scenes):
+            item = (key, size, split)
+            if item not in shapes:
+                shapes.append(item)
+
+        loads = []
+        with jax.enable_x64(True):  # as ``finish`` runs
+            for (dim, h, M, F, C), size, split in shapes[:MAX_ANTICIPATED]:
+                load = _analyse_job.loader(blank_batch(dim, h, size, M, F, C), careful=False, split_kinds=split)
+                if load is not None:
+                    loads.append(load)
+        if not loads:
+            return None
+
+        def load_all():
+            for load in loads:
+                load()
+
+        self._preload = threading.Thread(target=load_all, name="afc-jax-preload", daemon=True)
+        self._preload.start()
+        return self._preload
 
     def _solve(self, idx: np.ndarray, careful: bool) -> list[dict]:
         """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time)."""
@@ -203,6 +260,8 @@ class Analyser:
             self._distances(out)
         for row in out:
             row.pop("_need", None)
+        if self._preload is not None:  # done by now (loads of shapes not needed after all)
+            self._preload.join()
         return out
 
 

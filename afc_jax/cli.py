@@ -71,12 +71,20 @@ def cmd_check(args) -> int:
 def _check(args, analyser, bar) -> int:
     """``check``'s read, analysis and report (``cmd_check`` has set up the analyser and progress bar)."""
     from .analysis import report
-    from .io import FileError, dumps, read_records
+    from .io import FileError, dumps, open_scene_file
 
-    records, file_errors = [], []
+    records, file_errors, files = [], [], []
     for path in args.files:
         try:
-            for rec in read_records(path):
+            files.append(open_scene_file(path))
+        except FileError as e:
+            file_errors.append(str(e))
+            print(f"afc-jax: {e}", file=sys.stderr)
+    # the shapes the scenes' sizes call for start loading now, beside the validation (Analyser.anticipate)
+    analyser.anticipate([size for f in files for size in f.sizes()])
+    for f in files:
+        try:
+            for rec in f.records():
                 records.append(rec)
                 if rec.scene is not None:
                     analyser.add(rec.scene)

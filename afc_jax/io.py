@@ -9,7 +9,7 @@ from collections.abc import Iterator
 
 import orjson  # about twice as fast as the standard library on scene files
 
-from ._scene import Scene, SceneError, parse_scene
+from ._scene import Scene, SceneError, parse_scene, scene_sizes
 
 
 def dumps(obj) -> str:
@@ -108,6 +108,54 @@ def _read_text(path: str | Path) -> tuple[str, str, bool]:
         raise FileError(f"{path}: cannot read file: {e}") from e
 
 
+class SceneFile:
+    """A scene file (or standard input) read into memory and not yet decoded: :meth:`sizes` reads off each
+    scene's sizes without validating it, :meth:`records` validates. :func:`open_scene_file` makes one."""
+
+    def __init__(self, name: str, text: str, jsonl: bool):
+        self.name, self.text, self.jsonl, self.base = name, text, jsonl, _base_dir(name)
+
+    def _lines(self) -> Iterator[tuple[int, str]]:
+        return ((lineno, line) for lineno, line in enumerate(self.text.splitlines(), start=1) if line.strip())
+
+    def sizes(self) -> list[tuple | None]:
+        """Per scene, ``(dim, edges_per_contact, m, n, r)`` as its JSON gives them (``_scene.scene_sizes``;
+        None where they cannot be read off before validation)."""
+        if self.jsonl:
+            out = []
+            for _, line in self._lines():
+                try:
+                    out.append(scene_sizes(orjson.loads(line)))
+                except orjson.JSONDecodeError:
+                    out.append(None)
+            return out
+        try:
+            obj = json.loads(self.text)
+        except json.JSONDecodeError:
+            return []
+        return [scene_sizes(item) for item in (obj if isinstance(obj, list) else [obj])]
+
+    def records(self, *, keep_raw: bool = False) -> Iterator[Record]:
+        """A :class:`Record` per scene, in file order (see :func:`read_records`)."""
+        if self.jsonl:
+            for k, (lineno, line) in enumerate(self._lines()):
+                yield _parse(self.name, k, line, keep_raw=keep_raw, lineno=lineno, base=self.base)
+            return
+        try:
+            obj = json.loads(self.text)
+        except json.JSONDecodeError as e:
+            raise FileError(f"{self.name}: malformed JSON: {e.msg} (line {e.lineno}, column {e.colno})") from e
+        items = obj if isinstance(obj, list) else [obj]
+        for k, item in enumerate(items):
+            yield _parse(self.name, k, None, obj=item, keep_raw=keep_raw, base=self.base)
+
+
+def open_scene_file(path: str | Path) -> SceneFile:
+    """Read a ``.json`` or ``.jsonl`` file (``-``: standard input, JSONL) into a :class:`SceneFile`. Raises
+    :class:`FileError` if it cannot be read."""
+    return SceneFile(*_read_text(path))
+
+
 def read_records(path: str | Path, *, keep_raw: bool = False) -> Iterator[Record]:
     """Yield a :class:`Record` per scene of a ``.json`` or ``.jsonl`` file (``-``: standard input, JSONL),
     in file order.
@@ -116,22 +164,7 @@ def read_records(path: str | Path, *, keep_raw: bool = False) -> Iterator[Record
     others are still read. A ``.json`` file holds one scene (or a list of scenes). Raises
     :class:`FileError` if the file cannot be read.
     """
-    name, text, jsonl = _read_text(path)
-    base = _base_dir(name)
-    if jsonl:
-        k = 0
-        for lineno, line in enumerate(text.splitlines(), start=1):
-            if line.strip():
-                yield _parse(name, k, line, keep_raw=keep_raw, lineno=lineno, base=base)
-                k += 1
-        return
-    try:
-        obj = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise FileError(f"{name}: malformed JSON: {e.msg} (line {e.lineno}, column {e.colno})") from e
-    items = obj if isinstance(obj, list) else [obj]
-    for k, item in enumerate(items):
-        yield _parse(name, k, None, obj=item, keep_raw=keep_raw, base=base)
+    yield from open_scene_file(path).records(keep_raw=keep_raw)
 
 
 def load_scenes(path: str | Path) -> list[Scene]:

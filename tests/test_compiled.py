@@ -140,3 +140,68 @@ def test_a_small_group_compiles_one_chunk_size_and_one_solve_for_both_kinds(monk
     assert split_kinds(key, scenes * 100)
     monkeypatch.setattr(_scene, "_compilation_cache_configured", lambda: True)
     assert split_kinds(key, scenes)
+
+
+ANTICIPATE_SCRIPT = """
+import sys, afc_jax, afc_jax._compiled as c, afc_jax.analysis as an
+from afc_jax import io
+afc_jax.enable_caches(sys.argv[1])
+files = [io.open_scene_file(f) for f in sys.argv[2:]]
+analyser = an.Analyser(distances=False)
+thread = analyser.anticipate([size for f in files for size in f.sizes()])
+assert thread is not None
+thread.join()
+held = c.programs_held()
+def boom(*a, **k):
+    raise AssertionError("a shape was loaded or compiled after anticipate")
+an._analyse_job._entry = boom
+for f in files:
+    for rec in f.records():
+        analyser.add(rec.scene)
+rows = analyser.finish()
+print(held, len({an._shape_key(item) for item in analyser._batches(list(range(len(rows))))}))
+"""
+
+
+def test_the_shapes_a_file_needs_are_loaded_while_it_is_read(tmp_path):
+    """``Analyser.anticipate`` (the CLI's ``check``): from the sizes the scenes' JSON gives, before they are
+    validated, the stored executables of every shape the batch will use are loaded in a background thread,
+    and ``finish`` then loads and compiles nothing."""
+    files = [str(ROOT / "examples" / f"{f}.json") for f in ("paper_case1", "paper_case3", "spheres2_four_fingers")]
+    lines = tmp_path / "scenes.jsonl"
+    from afc_jax import generate as gen
+
+    scenes = gen.random_scenes(40, seed=11)  # 2D and 3D, m = 1..4: several shapes
+    lines.write_text("".join(__import__("json").dumps(s) + "\n" for s in scenes))
+    _run_store(tmp_path, "trace", files + [str(lines)])  # stores the executables (the same chunks)
+    r = subprocess.run([sys.executable, "-c", ANTICIPATE_SCRIPT, str(tmp_path), *files, str(lines)],
+                       capture_output=True, text=True, timeout=900)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    held, shapes = map(int, r.stdout.split())
+    assert held == shapes >= 2
+
+
+def test_scene_sizes_read_off_the_json_are_those_of_the_validated_scene():
+    """``_scene.scene_sizes`` gives, without validating, the (dim, edges_per_contact, m, n, r) that
+    ``parse_scene`` will give (the chunks of a batch depend on them); None where contacts are automatic or
+    a field has the wrong type."""
+    import json
+
+    import afc_jax
+    from afc_jax import generate as gen
+    from afc_jax._scene import scene_sizes
+
+    raw = [json.loads(p.read_text()) for p in sorted((ROOT / "examples").glob("*.json"))]
+    raw += gen.random_scenes(30, seed=3)
+    seen = 0
+    for data in raw:
+        got = scene_sizes(data)
+        if got is None:
+            continue
+        s = afc_jax.parse_scene(data, ROOT / "examples")
+        assert got == (s.dim, s.edges_per_contact, s.m, s.n, s.r), data.get("name")
+        seen += 1
+    assert seen >= 30
+    assert scene_sizes({"dim": 3, "objects": [{}], "object_contacts": "auto"}) is None
+    assert scene_sizes({"dim": "3", "objects": [{}]}) is None
+    assert scene_sizes({"scene": {"dim": 2, "friction_edges": 12, "objects": [{}], "fingers": [{}]}}) == (2, 2, 1, 1, 0)
