@@ -327,10 +327,7 @@ class ShapeCache:
                 entry = _load_executable(exe)
                 if entry is None:
                     return False
-                with _lock:
-                    _programs[key] = entry
-                    while len(_programs) > MAX_PROGRAMS:
-                        _programs.popitem(last=False)
+                _hold(key, entry)
             return True
 
         return load
@@ -373,10 +370,7 @@ class ShapeCache:
                     entry = _programs.get(key)
                 if entry is None:
                     entry = self._entry(key, static, tree, leaves)
-            with _lock:
-                _programs[key] = entry
-                while len(_programs) > MAX_PROGRAMS:
-                    _programs.popitem(last=False)
+            _hold(key, entry)
         return leaves, entry
 
     def _entry(self, key, static: dict, tree, leaves) -> Callable:
@@ -388,6 +382,14 @@ class ShapeCache:
         jitted = jax.jit(functools.partial(self.fn, **static))
         compiled = jitted.lower(*jax.tree.unflatten(tree, leaves)).compile()  # here, not at the first run
         return lambda leaves: compiled(*jax.tree.unflatten(tree, leaves))
+
+
+def _hold(key, entry) -> None:
+    """Keep a shape's entry as the most recently used, evicting the oldest beyond ``MAX_PROGRAMS``."""
+    with _lock:
+        _programs[key] = entry
+        while len(_programs) > MAX_PROGRAMS:
+            _programs.popitem(last=False)
 
 
 def programs_held() -> int:

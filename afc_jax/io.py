@@ -114,6 +114,17 @@ class SceneFile:
 
     def __init__(self, name: str, text: str, jsonl: bool):
         self.name, self.text, self.jsonl, self.base = name, text, jsonl, _base_dir(name)
+        self._items: list | None = None  # a .json file's scenes, decoded once
+
+    def _json_items(self) -> list:
+        """The scenes of a ``.json`` file (one, or a list), decoded once; FileError if it is not JSON."""
+        if self._items is None:
+            try:
+                obj = json.loads(self.text)
+            except json.JSONDecodeError as e:
+                raise FileError(f"{self.name}: malformed JSON: {e.msg} (line {e.lineno}, column {e.colno})") from e
+            self._items = obj if isinstance(obj, list) else [obj]
+        return self._items
 
     def _lines(self) -> Iterator[tuple[int, str]]:
         return ((lineno, line) for lineno, line in enumerate(self.text.splitlines(), start=1) if line.strip())
@@ -121,8 +132,8 @@ class SceneFile:
     def sizes(self) -> list[tuple | None]:
         """Per scene, ``(dim, edges_per_contact, m, n, r)`` as its JSON gives them (``_scene.scene_sizes``;
         None where they cannot be read off before validation)."""
-        if self.jsonl:
-            out = []
+        if self.jsonl:  # each line decoded here and again by records (12 us a scene), not held: a large
+            out = []  # file's decoded dicts would take several times the memory of its scenes
             for _, line in self._lines():
                 try:
                     out.append(scene_sizes(orjson.loads(line)))
@@ -130,10 +141,9 @@ class SceneFile:
                     out.append(None)
             return out
         try:
-            obj = json.loads(self.text)
-        except json.JSONDecodeError:
+            return [scene_sizes(item) for item in self._json_items()]
+        except FileError:  # records says so
             return []
-        return [scene_sizes(item) for item in (obj if isinstance(obj, list) else [obj])]
 
     def records(self, *, keep_raw: bool = False) -> Iterator[Record]:
         """A :class:`Record` per scene, in file order (see :func:`read_records`)."""
@@ -141,12 +151,7 @@ class SceneFile:
             for k, (lineno, line) in enumerate(self._lines()):
                 yield _parse(self.name, k, line, keep_raw=keep_raw, lineno=lineno, base=self.base)
             return
-        try:
-            obj = json.loads(self.text)
-        except json.JSONDecodeError as e:
-            raise FileError(f"{self.name}: malformed JSON: {e.msg} (line {e.lineno}, column {e.colno})") from e
-        items = obj if isinstance(obj, list) else [obj]
-        for k, item in enumerate(items):
+        for k, item in enumerate(self._json_items()):
             yield _parse(self.name, k, None, obj=item, keep_raw=keep_raw, base=self.base)
 
 
