@@ -21,7 +21,17 @@ from ._distance import distance
 from ._contacts import model_sizes
 from ._driver import solve_with_careful_rerun
 from ._lp import OPTIMAL, Status, unfinished
-from ._scene import Scene, SceneError, blank_batch, group, pack, parse_scene, program_bytes, split_kinds
+from ._scene import (
+    Scene,
+    SceneError,
+    blank_batch,
+    group,
+    pack,
+    parse_scene,
+    program_bytes,
+    solve_seconds,
+    split_kinds,
+)
 
 CHUNK_SCENES = 4096
 _analyse_job = ShapeCache(analyse_batch_impl, "analyse", exportable=True)
@@ -70,7 +80,11 @@ def _plan(scenes: Sequence, threads: int, chunk_scenes: int) -> list[tuple[tuple
     number and of 16 scenes in size. ``split``: whether the group solves its two kinds apart
     (``_scene.split_kinds``)."""
     out = []
-    for key, members in group(scenes).items():
+    groups = group(scenes)
+    # the most work first: its chunks keep both cores busy while the next shapes are loaded or compiled
+    # in the calling thread (a small shape first left the pool idle, waiting for the next shape's load)
+    for key in sorted(groups, key=lambda k: -len(groups[k]) * solve_seconds(k)):
+        members = groups[key]
         dim, h, M, F, C = key
         split = split_kinds(key, [scenes[k] for k in members])
         per = program_bytes(dim, M, F, C, h)

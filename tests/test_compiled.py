@@ -205,3 +205,24 @@ def test_scene_sizes_read_off_the_json_are_those_of_the_validated_scene():
     assert scene_sizes({"dim": 3, "objects": [{}], "object_contacts": "auto"}) is None
     assert scene_sizes({"dim": "3", "objects": [{}]}) is None
     assert scene_sizes({"scene": {"dim": 2, "friction_edges": 12, "objects": [{}], "fingers": [{}]}}) == (2, 2, 1, 1, 0)
+
+
+def test_the_shape_with_the_most_work_is_solved_first():
+    """``analysis._plan`` lists its groups by the work they hold (scenes x the solve time of one padded
+    scene), most first, whatever order the file gives: the pool then solves the largest shape's chunks
+    while the next shapes are loaded or compiled, instead of waiting for them after a small shape; every
+    scene is in exactly one chunk."""
+    from afc_jax._scene import group, solve_seconds
+    from afc_jax.analysis import _plan, _Sizes
+
+    small = [_Sizes(2, 2, 1, 3, 0)] * 600  # many cheap 2D scenes, first in the file
+    large = [_Sizes(3, 8, 4, 12, 3)] * 40  # few large 3D ones: more work in all
+    mid = [_Sizes(3, 4, 2, 6, 1)] * 30  # 4-edge cones: a group of its own
+    scenes = small + mid + large
+    groups = group(scenes)
+    work = {k: len(v) * solve_seconds(k) for k, v in groups.items()}
+    assert list(groups)[0] != max(work, key=work.get)  # the file's order is not the order of work
+    plan = _plan(scenes, 2, 4096)
+    keys = list(dict.fromkeys(key for key, _, _, _ in plan))
+    assert keys == sorted(work, key=lambda k: -work[k]) and len(keys) == 3
+    assert sorted(j for _, part, _, _ in plan for j in part) == list(range(len(scenes)))
