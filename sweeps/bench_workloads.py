@@ -11,12 +11,13 @@ random placements), ``spheres3_sweep`` (three spheres in a line, six fingers, 20
 row, three fingers anywhere on the books' perimeters, 20,000 random placements) and ``stacked_sweep`` (two
 stacked 3D boxes, four fingers at random ray directions, 20,000 random placements).
 
-For each row: the whole ``afc-jax`` process (import, parsing, compilation, solve, output) timed cold (empty
-compilation cache) and warm (the cache the cold run filled; the median of three runs); the HiGHS loop
-(tests/highs_oracle.py, numpy matrices and one ``linprog(method="highs")`` call per program, every program
-of a scene) on a seeded subsample; ratios per scene, the engine's programs per second, verdict agreement on
-the subsample, and the flops a scene needs (tableau entries x pivots x 2) against the time it took. Writes
-``results/workloads/workloads.json`` and ``results/workloads/README.md``.
+For each row: the whole ``afc-jax`` process (import, parsing, compilation, solve, output; Python's bytecode
+cache on, as in a user's installation) timed cold (empty compilation cache) and warm (the cache the cold run
+filled; the median of three runs); the HiGHS loop (tests/highs_oracle.py, numpy matrices and one
+``linprog(method="highs")`` call per program, every program of a scene) on a seeded subsample; ratios per
+scene, the engine's programs per second, verdict agreement on the subsample, and the flops a scene needs
+(tableau entries x pivots x 2) against the time it took. Writes ``results/workloads/workloads.json`` and
+``results/workloads/README.md``.
 """
 
 from __future__ import annotations
@@ -120,7 +121,11 @@ def check_scenes(name: str, count: int) -> list[dict]:
 
 
 def run(cmd: list[str], cache: str, stdout=subprocess.DEVNULL) -> float:
-    env = dict(os.environ, AFC_JAX_CACHE_DIR=cache)
+    # Python's default: bytecode cached, here beside the compilation cache (not in the checkout). Where
+    # PYTHONDONTWRITEBYTECODE is set (it is on the machines of results/), every process would compile
+    # afc_jax's sources again (about 0.1 s), which a user's installation does once.
+    env = dict(os.environ, AFC_JAX_CACHE_DIR=cache, PYTHONPYCACHEPREFIX=str(Path(cache).parent / "pycache"))
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=stdout, env=env)
     return time.perf_counter() - t0
