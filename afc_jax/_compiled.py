@@ -16,7 +16,9 @@ a later process loads it in about 0.2 s instead of tracing and lowering the job 
 shape of the analysis, 0.6 s for its distances), and the persistent compilation cache then serves the
 compiled code. Where XLA compiled a shape in this process, its executable is kept too (``*.xla``): a
 later process loads that in 0.3-0.45 s instead of 0.55-0.85 s for the program, its lowering and the
-persistent cache's executable (3D shape of the analysis). A stored program is named by a digest of
+persistent cache's executable (3D shape of the analysis); it is kept a second time under the name of the
+program XLA compiled (``_twin``), so that a version of afc_jax whose sources changed but whose program did
+not loads it too, instead of taking it from the persistent cache. A stored program is named by a digest of
 everything it depends on: afc_jax's source files, the jax and jaxlib versions, the backend, the job, its
 static arguments, the argument shapes and dtypes and the 64-bit setting (an executable also by the CPU's
 model and flags and ``XLA_FLAGS``); a file that does not load is ignored and written again. Like JAX's own
@@ -184,9 +186,10 @@ def _machine_tag() -> str:
     return repr((client.platform, client.platform_version, cpu, os.environ.get("XLA_FLAGS", "")))
 
 
-def _compile(exported, leaves):
-    """``exported.call`` compiled for ``leaves``, and whether XLA compiled it here (False where JAX's
-    persistent cache served it: such an executable cannot be serialised again, see ``_keep_executable``)."""
+def _compile(lowered):
+    """The executable of ``lowered`` (``jax.jit(exported.call).lower(...)``), and whether XLA compiled it
+    here (False where JAX's persistent cache served it: such an executable cannot be serialised again, see
+    ``_keep_executable``)."""
     from jax import monitoring
 
     hits = []
@@ -197,16 +200,43 @@ def _compile(exported, leaves):
 
     monitoring.register_event_listener(listen)
     try:
-        call = jax.jit(exported.call).lower(*leaves).compile()  # compiled (or loaded) here, not at the first run
+        call = lowered.compile()  # compiled (or loaded) here, not at the first run
     finally:
         monitoring.unregister_event_listener(listen)
     return call, not hits
 
 
-def _keep_executable(path: Path, recipe: dict, call) -> None:
-    """Write the compiled executable ``call`` to ``path`` (pickled by ``jax.experimental.serialize_executable``,
-    zlib-compressed). Only for executables XLA compiled in this process: with jax 0.10, one serialised after
-    the persistent cache served it loaded, then failed at its first run ("Function ... not found")."""
+def _twin(exe: Path, lowered) -> Path | None:
+    """Where the store also keeps the executable of ``exe``'s shape under the name of the program XLA
+    compiles (its StableHLO without source locations, with the versions and ``_machine_tag``), so that an
+    afc_jax whose sources changed but whose program did not (most releases, for most shapes) loads the
+    executable an earlier version kept, instead of compiling it again or taking it from JAX's persistent
+    cache (which serves an executable that cannot be kept: without a kept one, every later process would
+    lower and fetch it again, about 0.55 s a shape more than a load). None where the program cannot be
+    read off."""
+    import io
+
+    try:
+        from jax._src.lib.mlir import passmanager
+
+        module = lowered.compiler_ir("stablehlo")
+        with module.context:
+            bare = module.operation.clone()
+            passmanager.PassManager.parse("builtin.module(strip-debuginfo)").run(bare)
+            out = io.BytesIO()
+            bare.write_bytecode(file=out)
+    except Exception:  # an internal API that moved: no twin, the executable is kept under its key alone
+        return None
+    h = hashlib.sha256(out.getvalue())
+    h.update(repr((jax.__version__, jax.lib.__version__, _machine_tag())).encode())
+    return exe.with_name(f"{exe.name.rsplit('-', 1)[0]}-ir-{h.hexdigest()[:32]}.xla")
+
+
+def _keep_executable(path: Path, recipe: dict, call, twin: Path | None = None) -> None:
+    """Write the compiled executable ``call`` to ``path`` and to its ``twin`` (pickled by
+    ``jax.experimental.serialize_executable``, zlib-compressed). Only for executables XLA compiled in this
+    process: with jax 0.10.2, one serialised after the persistent cache served it loaded, then failed at its
+    first run ("NOT_FOUND: Function broadcast_remainder_fusion.2 not found")."""
     import pickle
     import zlib
 
@@ -216,7 +246,35 @@ def _keep_executable(path: Path, recipe: dict, call) -> None:
         blob = zlib.compress(pickle.dumps(serialize_executable.serialize(call)), 1)
     except Exception:  # not serialisable here: used, not kept
         return
+    if twin is not None:
+        _write(twin, recipe, blob)
+        recipe = {**recipe, "twin": twin.name}
     _write(path, recipe, blob)
+
+
+def _adopt(twin: Path, exe: Path, recipe: dict) -> Callable | None:
+    """The entry of the executable kept as ``twin`` (``_twin``), now kept as ``exe`` too (with this
+    program's output ``recipe``); None where there is none or it does not load."""
+    import pickle
+    import zlib
+
+    from jax.experimental import serialize_executable
+
+    got = _read(twin)
+    if got is None:
+        return None
+    blob = got[1]
+    try:
+        call = serialize_executable.deserialize_and_load(*pickle.loads(zlib.decompress(blob)))
+    except Exception:
+        twin.unlink(missing_ok=True)
+        return None
+    try:
+        os.utime(twin)  # used: kept by _prune
+    except OSError:
+        pass
+    _write(exe, {**recipe, "twin": twin.name}, blob)
+    return lambda xs: _rebuild(recipe, call(*xs))
 
 
 def _load_executable(path: Path) -> Callable | None:
@@ -236,10 +294,11 @@ def _load_executable(path: Path) -> Callable | None:
     except Exception:
         path.unlink(missing_ok=True)
         return None
-    try:
-        os.utime(path)  # used: kept by _prune
-    except OSError:
-        pass
+    for used in (path, *([path.with_name(recipe["twin"])] if recipe.get("twin") else [])):
+        try:
+            os.utime(used)  # used: kept by _prune (its twin too, for the next version)
+        except OSError:
+            pass
     return lambda xs: _rebuild(recipe, call(*xs))
 
 
@@ -275,9 +334,15 @@ def _stored_entry(fn, static: dict, tree, leaves, path: Path, exe: Path | None) 
             _write(path, recipe, bytes(exported.serialize()))
         except Exception:  # not serialisable here: used, not kept
             pass
-    call, fresh = _compile(exported, leaves)
+    lowered = jax.jit(exported.call).lower(*leaves)
+    twin = _twin(exe, lowered) if exe is not None else None
+    if twin is not None:
+        entry = _adopt(twin, exe, recipe)
+        if entry is not None:
+            return entry
+    call, fresh = _compile(lowered)
     if fresh and exe is not None:
-        _keep_executable(exe, recipe, call)
+        _keep_executable(exe, recipe, call, twin)
     return lambda xs: _rebuild(recipe, call(*xs))
 
 

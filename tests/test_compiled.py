@@ -1,8 +1,10 @@
 """A long session that analyses many shapes keeps a bounded number of compiled programs (each maps about
 1,000-2,000 regions of memory on the CPU backend; a Linux process may hold about 65,000)."""
 
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -44,10 +46,16 @@ import json, sys, jax, afc_jax, afc_jax._compiled as c, afc_jax.analysis as an
 from afc_jax import io
 assert afc_jax.enable_caches(sys.argv[1]) == sys.argv[1]  # JAX's compilation cache and the program store
 assert jax.config.jax_compilation_cache_dir == sys.argv[1] and c._store is not None
-if sys.argv[2] == "no-tracing":
+modes = sys.argv[2].split(",")
+if "no-tracing" in modes:
     def boom(*a, **k):
         raise AssertionError("traced although the program was stored")
     an._analyse_job.fn = an._distance_job.fn = boom
+if "new-version" in modes:  # afc_jax's sources changed (a new key for every shape), its programs did not
+    c._source_digest = lambda: "a later version"
+    def no_compile(*a, **k):
+        raise AssertionError("compiled although an executable of the same program was kept")
+    c._compile = no_compile
 rows = afc_jax.analyse([s for f in sys.argv[3:] for s in io.load_scenes(f)])
 print(json.dumps(rows, sort_keys=True, default=str))
 """
@@ -92,6 +100,28 @@ def test_executables_are_kept_only_where_xla_compiled_them(tmp_path):
         p.unlink()
     assert _run_store(tmp_path, "trace", files) == first  # compiled from JAX's cache now
     assert not list(store.glob("*.xla")) and list(store.glob("*.jaxexp"))
+
+
+def test_a_version_with_new_sources_and_the_same_programs_loads_the_kept_executables(tmp_path):
+    """After an upgrade that changed afc_jax's sources but not a shape's program, the store's key of the
+    shape is new; its executable is found under the program's own name (``_compiled._twin``) and loaded, not
+    compiled or taken from JAX's cache (whose executable cannot be kept, so that every later process paid
+    for lowering and fetching it again), and kept under the new key: the next process loads it directly."""
+    files = [str(ROOT / "examples" / "paper_case3.json")]
+    store = tmp_path / "programs"
+    first = _run_store(tmp_path, "trace", files)
+    before = set(store.glob("*.xla"))
+    assert any("-ir-" in p.name for p in before), sorted(before)
+    assert _run_store(tmp_path, "new-version", files) == first  # traced for the new key, nothing compiled
+    added = set(store.glob("*.xla")) - before
+    assert added and not any("-ir-" in p.name for p in added), sorted(added)
+    assert _run_store(tmp_path, "new-version,no-tracing", files) == first
+    twins = sorted(store.glob("*-ir-*.xla"))
+    weeks_ago = time.time() - 20 * 86400  # not yet pruned (30 days)
+    for p in twins:
+        os.utime(p, (weeks_ago, weeks_ago))
+    assert _run_store(tmp_path, "new-version,no-tracing", files) == first
+    assert all(p.stat().st_mtime > weeks_ago + 86400 for p in twins)  # used with their key's file: kept
 
 
 def test_programs_unused_for_a_month_are_removed(tmp_path):
