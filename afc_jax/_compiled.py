@@ -252,34 +252,10 @@ def _keep_executable(path: Path, recipe: dict, call, twin: Path | None = None) -
     _write(path, recipe, blob)
 
 
-def _adopt(twin: Path, exe: Path, recipe: dict) -> Callable | None:
-    """The entry of the executable kept as ``twin`` (``_twin``), now kept as ``exe`` too (with this
-    program's output ``recipe``); None where there is none or it does not load."""
-    import pickle
-    import zlib
-
-    from jax.experimental import serialize_executable
-
-    got = _read(twin)
-    if got is None:
-        return None
-    blob = got[1]
-    try:
-        call = serialize_executable.deserialize_and_load(*pickle.loads(zlib.decompress(blob)))
-    except Exception:
-        twin.unlink(missing_ok=True)
-        return None
-    try:
-        os.utime(twin)  # used: kept by _prune
-    except OSError:
-        pass
-    _write(exe, {**recipe, "twin": twin.name}, blob)
-    return lambda xs: _rebuild(recipe, call(*xs))
-
-
-def _load_executable(path: Path) -> Callable | None:
-    """The entry of a stored executable (``_keep_executable``), or None where there is none or it does not
-    load (it is then removed, and made again from the program)."""
+def _open_executable(path: Path) -> tuple[dict, bytes, Callable] | None:
+    """(header, payload, loaded executable) of a stored executable (``_keep_executable``), or None where
+    there is none or it does not load (it is then removed, and made again from the program); a load marks
+    the file, and the twin its header names, as used (kept by ``_prune``)."""
     import pickle
     import zlib
 
@@ -288,17 +264,37 @@ def _load_executable(path: Path) -> Callable | None:
     got = _read(path)
     if got is None:
         return None
-    recipe, blob = got
+    header, blob = got
     try:
         call = serialize_executable.deserialize_and_load(*pickle.loads(zlib.decompress(blob)))
     except Exception:
         path.unlink(missing_ok=True)
         return None
-    for used in (path, *([path.with_name(recipe["twin"])] if recipe.get("twin") else [])):
+    for used in (path, *([path.with_name(header["twin"])] if header.get("twin") else [])):
         try:
-            os.utime(used)  # used: kept by _prune (its twin too, for the next version)
+            os.utime(used)
         except OSError:
             pass
+    return header, blob, call
+
+
+def _adopt(twin: Path, exe: Path, recipe: dict) -> Callable | None:
+    """The entry of the executable kept as ``twin`` (``_twin``), now kept as ``exe`` too (with this
+    program's output ``recipe``); None where there is none or it does not load."""
+    got = _open_executable(twin)
+    if got is None:
+        return None
+    _, blob, call = got
+    _write(exe, {**recipe, "twin": twin.name}, blob)
+    return lambda xs: _rebuild(recipe, call(*xs))
+
+
+def _load_executable(path: Path) -> Callable | None:
+    """The entry of a stored executable, or None (``_open_executable``)."""
+    got = _open_executable(path)
+    if got is None:
+        return None
+    recipe, _, call = got
     return lambda xs: _rebuild(recipe, call(*xs))
 
 
