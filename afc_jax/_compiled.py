@@ -301,8 +301,9 @@ def _load_executable(path: Path) -> Callable | None:
 def _stored_entry(fn, static: dict, tree, leaves, path: Path, exe: Path | None) -> Callable | None:
     """The entry of one shape from the store: its compiled executable (``exe``: about 0.3 s less to load
     than the program, which is lowered again and its executable read from the persistent cache; None: not
-    kept), else its traced program (``path``), else traced now and written; None where it cannot be
-    exported."""
+    kept), else its traced program (``path``), else traced now and written, lowered, and then the
+    executable kept under the lowered program's own name (``_twin``: an earlier version's), else compiled;
+    None where it cannot be exported."""
     from jax import export
 
     entry = _load_executable(exe) if exe is not None else None

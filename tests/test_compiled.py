@@ -125,9 +125,6 @@ def test_a_version_with_new_sources_and_the_same_programs_loads_the_kept_executa
 
 
 def test_programs_unused_for_a_month_are_removed(tmp_path):
-    import os
-    import time
-
     from afc_jax import _compiled
 
     old, recent = tmp_path / "analyse-old.jaxexp", tmp_path / "analyse-recent.jaxexp"
