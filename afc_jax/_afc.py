@@ -149,11 +149,14 @@ def analyse_batch_impl(
     rank_rtol: float = 1e-9,
     careful: bool = False,
     split_kinds: bool = True,
+    all_directions: bool = True,
 ) -> AFCResult:
     """Traceable body of :func:`analyse_batch`. The programs are solved for the normalised scene
     (:func:`afc_jax.normalise`), so verdicts do not depend on units or position. ``split_kinds=False``
     solves the first- and second-kind programs in one call of the LP engine (padded to the larger row
-    count): the program compiles in about 60% of the time, for small batches where compiling dominates."""
+    count): the program compiles in about 60% of the time, for small batches where compiling dominates.
+    ``all_directions=False``: a program (an object's, or the group's) stops at its first infeasible direction,
+    whose later directions are ``SKIPPED`` (``z`` +inf): the verdicts and Q are the same, for less work."""
     exact = jax.vmap(scales)(batch)
     batch, sc = jax.vmap(normalise)(batch, exact)
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
@@ -165,7 +168,8 @@ def analyse_batch_impl(
     # programs of one object (or of the group) share G and are solved in one tableau, one after another
     # by the dual simplex method (``afc_jax._lp.simplex_directions``).
     R1, R2 = kind_rows(batch)
-    solve = functools.partial(simplex_directions, chunk=lp_chunk, careful=careful)
+    stop = not all_directions
+    solve = functools.partial(simplex_directions, chunk=lp_chunk, careful=careful, stop_at_infeasible=stop)
     if split_kinds and kinds_apart(R1, R2):
         st1, v1, it1 = solve(G[:, :M, :R1].reshape(-1, R1, N), t[:, :M, :, :R1].reshape(-1, nd, R1))
         st2, v2, it2 = solve(G[:, M, :R2], t[:, M, :, :R2])

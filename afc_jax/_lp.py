@@ -47,6 +47,7 @@ class Status(enum.IntEnum):
     INFEASIBLE = 1  #: phase I ended with a positive infeasibility: no lam >= 0 solves G lam = t
     MAX_ITER = 2  #: stopped at the pivot cap: no verdict
     NUMERICAL = 3  #: the optimum failed its residual check against the original constraints: no verdict
+    SKIPPED = -1  #: not solved: another right-hand side of the same matrix is infeasible (``stop_at_infeasible``)
 
     @property
     def message(self) -> str:
@@ -55,10 +56,12 @@ class Status(enum.IntEnum):
             1: "infeasible",
             2: "max_iter (stopped at the pivot cap)",
             3: "numerical (the optimum failed its residual check)",
+            -1: "skipped (another direction of the same program is infeasible)",
         }[int(self)]
 
 
 OPTIMAL, INFEASIBLE, MAX_ITER, NUMERICAL = Status.OPTIMAL, Status.INFEASIBLE, Status.MAX_ITER, Status.NUMERICAL
+SKIPPED = Status.SKIPPED
 
 
 def unfinished(status):
@@ -293,7 +296,21 @@ def _row_scale(G, t):
 
 
 def _dual_lanes(
-    G, t, cost, k0, scale, lanes, refill_lanes=True, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost
+    G,
+    t,
+    cost,
+    k0,
+    scale,
+    lanes,
+    refill_lanes=True,
+    stop_at_infeasible=False,
+    *,
+    max_iter,
+    bland_after,
+    tol_piv,
+    tol_feas,
+    tol_res,
+    tol_cost,
 ):
     """The dual simplex loop over all P programs of a call, ``lanes`` tableaux at a time. G: (P, R, N),
     t: (P, K, R) (zero right-hand sides first, ``k0`` (P,) the first non-zero one), cost (P, N) >= 0,
@@ -311,7 +328,8 @@ def _dual_lanes(
     With ``refill_lanes``, a lane whose program is done takes the next program of the queue in the same
     loop, so no lane waits for the slowest program of a fixed chunk (measured: with chunks of 16, 2.4x
     more lane-steps than pivots on the 3D mixed file); without it the loop solves the first ``lanes``
-    programs only (a fixed chunk: cheaper per step where tableaux are small). Returns, per program and
+    programs only (a fixed chunk: cheaper per step where tableaux are small). With ``stop_at_infeasible``, a
+    program whose right-hand side ends infeasible is done: its later ones are ``SKIPPED``. Returns, per program and
     right-hand side (P, K): status, value, pivots, and the snapshot the checks need (basic values, or the
     certificate u, and the basis: (P, K, R)).
     """
@@ -428,6 +446,9 @@ def _dual_lanes(
         bs = bs.at[kk, lane].set(basis.T, mode="drop")
         itk = jnp.where(fin, 0, itk + pivoting.astype(jnp.int32))
         k = k + fin.astype(jnp.int32)
+        if stop_at_infeasible:  # the program's later right-hand sides are not solved
+            status = jnp.where((iota_k > kc[None, :]) & finish_inf[None, :], SKIPPED, status)
+            k = jnp.where(finish_inf, K, k)
         s = (T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out)
         if not refill_lanes:
             return (n + 1,) + s
@@ -504,6 +525,7 @@ def simplex_directions(
     tol: dict | None = None,
     careful: bool = False,
     cost=None,
+    stop_at_infeasible: bool = False,
 ) -> DirectionsResult:
     """Traceable batched solve of ``min 1^T lam, G lam = t_k, lam >= 0`` for K right-hand sides per matrix.
     G: (P, R, N), t: (P, K, R); ``cost`` (P, N), non-negative, replaces the 1s (``c^T lam``).
@@ -516,6 +538,9 @@ def simplex_directions(
     primal engine's careful settings (:func:`simplex`), the fallback for programs without a verdict, and
     keeps the ordinary answer where it is a verdict (a scene solved again carefully keeps the verdicts it
     had: the careful settings once reported infeasible a program that the dual method had solved).
+    ``stop_at_infeasible``: once one right-hand side of a G is proven infeasible, its later ones are not
+    solved (``SKIPPED``, value ``+inf``): enough for a verdict and for Q, which are then known (ignored with
+    ``careful``, which solves every one).
     """
     P, R, N = G.shape
     K = t.shape[1]
@@ -551,10 +576,10 @@ def simplex_directions(
 
     if fixed:
         parts = (chunked(G), chunked(tq), chunked(cp), chunked(k0, K), chunked(scale, 1.0))
-        out = jax.lax.map(lambda x: _dual_lanes(*x, lanes, refill_lanes=False, **kw), parts)
+        out = jax.lax.map(lambda x: _dual_lanes(*x, lanes, False, stop_at_infeasible, **kw), parts)
         status, value, its, xs, bs = (o.reshape((nchunk * lanes,) + o.shape[2:])[:P] for o in out)
     else:
-        status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, scale, lanes, **kw)
+        status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, scale, lanes, True, stop_at_infeasible, **kw)
     # the checks, in chunks of ``lanes`` programs (their intermediates are (K, R, N) per program)
     parts = (chunked(G), chunked(tq), chunked(scale, 1.0)) + tuple(map(chunked, (status, value, xs, bs)))
     status, value = jax.lax.map(lambda xs: _dual_check(*xs, **kw), parts)

@@ -160,7 +160,8 @@ def solve_placements(base, geo, values, axes, careful=False):
     """Verdicts and Q of every placement of ``values``, and the signed margins (``afc_jax._distance``)
     when ``geo.margins``."""
     batch = place_all(base, geo, values, axes)
-    res = analyse_batch_impl(batch, careful=careful)
+    # the margins' distances are solved for the directions not found feasible: all of them are solved then
+    res = analyse_batch_impl(batch, careful=careful, all_directions=geo.margins)
     undecided = ~(res.first_decided & res.second_decided)
     out = dict(
         first_kind=res.first_per_object,

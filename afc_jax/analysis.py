@@ -165,6 +165,9 @@ class Analyser:
         self.threads = host_threads() if threads is None else threads
         self.details = details
         self.distances = distances
+        # every direction's value where the rows show them (details) or the distances need them; else each
+        # program stops at its first infeasible direction (the verdicts and Q are the same)
+        self._all = details or distances
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
@@ -203,7 +206,9 @@ class Analyser:
         loads = []
         with jax.enable_x64(True):  # as ``finish`` runs
             for (dim, h, M, F, C), size, split in shapes[:MAX_ANTICIPATED]:
-                load = _analyse_job.loader(blank_batch(dim, h, size, M, F, C), careful=False, split_kinds=split)
+                load = _analyse_job.loader(
+                    blank_batch(dim, h, size, M, F, C), careful=False, split_kinds=split, all_directions=self._all
+                )
                 if load is not None:
                     loads.append(load)
         if not loads:
@@ -221,8 +226,9 @@ class Analyser:
         """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time)."""
         out: list = [None] * len(idx)
         pos = {int(k): j for j, k in enumerate(idx)}
-        solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], careful=careful, split_kinds=pb[2])))  # noqa: E731
-        prepare = lambda pb: _analyse_job.prepare(pb[1], careful=careful, split_kinds=pb[2])  # noqa: E731
+        kw = dict(careful=careful, all_directions=self._all or careful)
+        solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], split_kinds=pb[2], **kw)))  # noqa: E731
+        prepare = lambda pb: _analyse_job.prepare(pb[1], split_kinds=pb[2], **kw)  # noqa: E731
         batches = self._batches([int(k) for k in idx])
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):

@@ -264,3 +264,34 @@ def test_an_infeasible_verdict_of_the_primal_engine_needs_its_farkas_certificate
         assert float(careful.value[k]) == pytest.approx(refs[k].fun, rel=1e-7)
     assert np.asarray(no_artificial).tolist() == [NUMERICAL]
     assert int(real.status[0]) == INFEASIBLE
+
+
+@pytest.mark.parametrize("chunk", [None, 4])  # fixed chunks (small tableaux on the CPU) and refilled lanes
+def test_directions_stop_at_the_first_infeasible_one_when_asked(chunk):
+    """``stop_at_infeasible``: a program's directions after its first infeasible one are SKIPPED (value +inf);
+    the others are solved as without it, so whether all are optimal, and the largest value, do not change.
+    (Zero right-hand sides, optimal at 0, are solved first.)"""
+    import jax
+
+    from afc_jax._lp import SKIPPED, simplex_directions
+
+    rng = np.random.default_rng(23)
+    G, t = _directions_programs(rng, 60, 8, 9, 20)
+    t[:5] = 0.0  # nothing to solve
+    with jax.enable_x64(True):
+        solve = jax.jit(simplex_directions, static_argnames=("chunk", "stop_at_infeasible"))
+        full = solve(G, t, chunk=chunk)
+        stop = solve(G, t, chunk=chunk, stop_at_infeasible=True)
+    fs, ss = np.asarray(full.status), np.asarray(stop.status)
+    fv, sv = np.asarray(full.value), np.asarray(stop.value)
+    assert set(np.unique(fs)) == {OPTIMAL, INFEASIBLE}
+    assert (ss == SKIPPED).sum() > 20  # directions were left out
+    assert np.asarray(stop.iterations).sum() < np.asarray(full.iterations).sum()
+    solved = ss != SKIPPED
+    np.testing.assert_array_equal(ss[solved], fs[solved])
+    np.testing.assert_allclose(sv[solved], fv[solved], rtol=1e-12)
+    assert np.isinf(sv[~solved]).all()
+    # a program skips only after an infeasible direction, and then keeps exactly one of them
+    some = (fs == INFEASIBLE).any(axis=1)
+    np.testing.assert_array_equal((~solved).any(axis=1) | some, some)
+    np.testing.assert_array_equal((ss == INFEASIBLE).sum(axis=1), np.minimum((fs == INFEASIBLE).sum(axis=1), 1))

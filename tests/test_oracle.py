@@ -113,3 +113,29 @@ def test_a_scene_solved_again_carefully_keeps_its_verdicts():
             assert bool(r.first_decided[0]) and bool(r.second_decided[0])
             assert np.asarray(r.first_per_object[0]).tolist() == ref["per_object"] == [True] * 4, careful
             assert bool(r.second_kind[0]) == ref["second_kind"]
+
+
+def test_stopping_at_the_first_infeasible_direction_changes_no_verdict_and_no_quality():
+    """``all_directions=False`` (``check`` without details or distances) solves fewer programs: every
+    verdict, decision and Q (in both unit systems) is the same as when every direction is solved."""
+    import jax
+
+    from afc_jax._afc import analyse_batch_impl
+    from afc_jax._lp import SKIPPED
+    from afc_jax._scene import group, pack, parse_scene
+
+    scenes = [parse_scene(s) for s in gen.random_scenes(200, seed=77)]
+    same = ("first_per_object", "first_per_object_decided", "first_kind", "first_decided", "second_kind")
+    same += ("second_decided", "quality_first_per_object", "quality_first", "quality_second")
+    same += ("quality_first_unitless", "quality_second_unitless", "rank_DB", "rank_DO")
+    skipped = 0
+    run = jax.jit(analyse_batch_impl, static_argnames="all_directions")
+    with jax.enable_x64(True):
+        for key, idx in group(scenes).items():  # few coarse shapes (fewer than 512 scenes)
+            batch = pack([scenes[k] for k in idx], M=key[2], F=key[3], C=key[4])
+            full, stop = run(batch), run(batch, all_directions=False)
+            for name in same:
+                np.testing.assert_array_equal(np.asarray(getattr(stop, name)), np.asarray(getattr(full, name)), name)
+            skipped += int((np.asarray(stop.status_first) == SKIPPED).sum())
+            assert np.asarray(stop.iterations).sum() <= np.asarray(full.iterations).sum()
+    assert skipped > 100
