@@ -1,5 +1,7 @@
 import json
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,16 @@ import afc_jax  # noqa: F401
 # Verdicts are tested in float64 (the library's host entry points scope it themselves; the traceable
 # functions tested directly compute in the precision of their inputs). float32 is tested in a subprocess.
 jax.config.update("jax_enable_x64", True)
+
+# JAX's persistent compilation cache for the test processes (the library never turns it on by itself): the
+# suite compiles the same padded shapes in many modules (each module's end drops the compiled programs) and
+# in both pytest-xdist workers; compiling one costs 10-40 s on a 2-core machine, loading it well under one.
+# Tests of the caches themselves run in subprocesses with caches of their own.
+_CACHE_ROOT = os.environ.get("AFC_JAX_CACHE_DIR") or os.path.join(tempfile.gettempdir(), "afc-jax-tests")
+TEST_JAX_CACHE = os.path.join(_CACHE_ROOT, "tests-jax")
+if not jax.config.jax_compilation_cache_dir:
+    jax.config.update("jax_compilation_cache_dir", TEST_JAX_CACHE)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
 
 TESTS = Path(__file__).parent
 ROOT = TESTS.parent

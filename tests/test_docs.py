@@ -1,6 +1,7 @@
 """Every Python code block of README.md and docs/*.md runs as written (from the repository root), and the
 README's `afc-jax check` commands run."""
 
+import os
 import re
 import shlex
 import subprocess
@@ -8,7 +9,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, TEST_JAX_CACHE
 
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 PY = [(p.name, k, b) for p in DOCS for k, b in enumerate(re.findall(r"```python\n(.*?)```", p.read_text(), re.S))]
@@ -27,7 +28,8 @@ def test_there_are_blocks_to_run():
 
 @pytest.mark.parametrize("name, k, code", PY, ids=[f"{n}:{k}" for n, k, _ in PY])
 def test_python_block_runs(name, k, code):
-    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=TEST_JAX_CACHE)  # the shapes the suite has compiled
+    p = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)
     assert p.returncode == 0, f"{name} block {k}:\n{p.stderr[-3000:]}"
 
 

@@ -134,9 +134,10 @@ def test_no_nan_gradients_on_degenerate_scenes():
     for dim in (2, 3):
         sub = [afc_jax.parse_scene(x) for x in scenes if x["dim"] == dim]
         batch = afc_jax.pack(sub, M=5, F=18, C=5)  # extra padding everywhere
-        for kind in ("first", "second"):
-            for tau in (None, 0.05):
-                Q, g = quality_and_grad(batch, kind, tau)
-                assert np.all(np.isfinite(Q))
-                for f in FIELDS:
-                    assert np.all(np.isfinite(np.asarray(getattr(g, f)))), (dim, kind, tau, f)
+        # each kind exact and smoothed, once in each dimension (each pair compiles a gradient program)
+        pairs = (("first", None), ("second", 0.05)) if dim == 2 else (("second", None), ("first", 0.05))
+        for kind, tau in pairs:
+            Q, g = quality_and_grad(batch, kind, tau)
+            assert np.all(np.isfinite(Q))
+            for f in FIELDS:
+                assert np.all(np.isfinite(np.asarray(getattr(g, f)))), (dim, kind, tau, f)

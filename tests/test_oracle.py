@@ -1,4 +1,4 @@
-"""Agreement with the independent HiGHS oracle on 2,000+ random 2D and 3D scenes (m = 1..4)."""
+"""Agreement with the independent HiGHS oracle on 2,200 random 2D and 3D scenes (m = 1..4)."""
 
 import numpy as np
 import pytest
@@ -33,31 +33,40 @@ def random_set():
 
 @pytest.mark.slow
 def test_verdicts_agree_where_robust(random_set):
+    """Every verdict HiGHS decides is compared. Where the two differ, the scene must lie on a verdict's
+    boundary: HiGHS's own verdict changes when every mu is scaled by 0.97 or 1.03 (the perturbed oracles run
+    only there, so the test costs one oracle run per scene)."""
     scenes, reports = random_set
-    robust = agree = 0
+    compared = agree = 0
     disagreements = []
     counts = {}
-    undecided = 0
+    undecided = boundary = 0
     for k, (s, r) in enumerate(zip(scenes, reports)):
         try:
             ref = key_ref(oracle(s))
-            stable = ref == key_ref(oracle(s, 0.97)) == key_ref(oracle(s, 1.03))
         except OracleUnknown:  # HiGHS itself could not decide: not a reference
             undecided += 1
             continue
+        compared += 1
+        counts[(s["dim"], ref[0], ref[2])] = counts.get((s["dim"], ref[0], ref[2]), 0) + 1
+        if key_ours(r) == ref:
+            agree += 1
+            continue
+        try:
+            stable = ref == key_ref(oracle(s, 0.97)) == key_ref(oracle(s, 1.03))
+        except OracleUnknown:
+            stable = False
         if stable:
-            robust += 1
-            counts[(s["dim"], ref[0], ref[2])] = counts.get((s["dim"], ref[0], ref[2]), 0) + 1
-            if key_ours(r) == ref:
-                agree += 1
-            else:
-                disagreements.append((k, key_ours(r), ref))
+            disagreements.append((k, key_ours(r), ref))
+        else:
+            boundary += 1
     print(
-        f"\nrobust scenes: {robust} of {len(scenes)} ({undecided} left out: HiGHS undecided); agree: {agree}; "
-        f"by (dim, first, second): {counts}"
+        f"\ncompared: {compared} of {len(scenes)} ({undecided} left out: HiGHS undecided); agree: {agree}; "
+        f"differ on a boundary: {boundary}; by (dim, first, second): {counts}"
     )
     assert disagreements == []
-    assert robust >= 0.9 * len(scenes)
+    assert compared >= 0.95 * len(scenes)
+    assert boundary <= 0.02 * len(scenes)
     # the set exercises every verdict in both dimensions
     for dim in (2, 3):
         for v in [(True, True), (True, False), (False, False)]:

@@ -287,7 +287,8 @@ def test_final_files_are_replaced_atomically(tmp_path, monkeypatch):
 
 def test_broken_pipe_is_a_quiet_exit(tmp_path):
     path = tmp_path / "many.jsonl"
-    path.write_text("\n".join(json.dumps(s) for s in gen.random_scenes(3000, seed=1)) + "\n")
+    # 600 scenes of one 2D shape: about 0.5 MB of output, far more than a pipe holds
+    path.write_text("\n".join(json.dumps(s) for s in gen.random_scenes(600, seed=1, dims=(2,))) + "\n")
     p = subprocess.run(
         f"{sys.executable} -m afc_jax.cli check --json --quiet {path} | head -1",
         shell=True,
