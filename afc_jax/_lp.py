@@ -618,8 +618,9 @@ def auto_chunk_dual(R: int, N: int, K: int, fixed: bool = False) -> int:
     """Lanes of the dual simplex loop (tableaux pivoted at once). Refilled lanes: 12, 8, 4 or 2, the
     largest with at most about 24,000 tableau entries in all; fixed chunks (small tableaux): 16 down to 2,
     at most about 20,000. Measured on a 2-core CPU over the programs of three and six discs, three
-    spheres and the 3D mixed file: beyond those sizes a step costs 2-4x more per lane, and 16 refilled
-    lanes ran 1.7x slower than 12 on the six discs' first-kind programs."""
+    spheres and the 3D mixed file: beyond those sizes a step costs 2-4x more per lane (XLA then splits the
+    tableau update across threads: it does for kernels that read and write more than about 512 KB), and 16
+    refilled lanes ran 1.7x slower than 12 on the six discs' first-kind programs."""
     if fixed:
         c = 16
         while c > 2 and c * (R + 1) * (N + K + R) > 20000:
