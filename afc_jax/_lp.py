@@ -343,13 +343,16 @@ def _dual_lanes(
     nwork = jnp.sum(work).astype(jnp.int32)
     iota_r = jnp.arange(R, dtype=jnp.int32)[:, None]
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
-    # every program's starting tableau (P, R + 1, W), built at once: a refill then only gathers its lanes'
-    # ones (measured 11% less time on the 3D mixed file's first-kind programs, 20% on the second-kind ones,
-    # than building them in the refill from G, t and the costs)
-    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype), (P, R, R))
-    top = jnp.concatenate([G / scale[:, :, None], jnp.swapaxes(t / scale[:, None, :], 1, 2), eye], axis=2)
-    bottom = jnp.concatenate([cost, jnp.zeros((P, K + R), dtype)], axis=1)[:, None, :]
-    T_all = jnp.concatenate([top, bottom], axis=1)
+    if refill_lanes:
+        # every program's starting tableau (P, R + 1, W), built at once: a refill then only gathers its
+        # lanes' ones (measured 11% less time on the 3D mixed file's first-kind programs, 20% on the
+        # second-kind ones, than building them in each refill from G, t and the costs)
+        eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype), (P, R, R))
+        top = jnp.concatenate([G / scale[:, :, None], jnp.swapaxes(t / scale[:, None, :], 1, 2), eye], axis=2)
+        bottom = jnp.concatenate([cost, jnp.zeros((P, K + R), dtype)], axis=1)[:, None, :]
+        T_all = jnp.concatenate([top, bottom], axis=1)
+    else:  # a fixed chunk is filled once: built there
+        eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, L))
     lane = jnp.arange(L)
     iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
 
@@ -365,7 +368,14 @@ def _dual_lanes(
         valid = empty & (qpos < nwork)
         new = jnp.where(valid, order[jnp.clip(qpos, 0, P - 1)], P)
         take = jnp.minimum(new, P - 1)
-        Tn = jnp.transpose(T_all[take], (1, 2, 0))  # (R + 1, W, L)
+        if refill_lanes:
+            Tn = jnp.transpose(T_all[take], (1, 2, 0))  # (R + 1, W, L)
+        else:
+            sc = scale[take]  # (L, R)
+            Gn = jnp.transpose(G[take] / sc[:, :, None], (1, 2, 0))  # (R, N, L)
+            tn = jnp.transpose(t[take] / sc[:, None, :], (2, 1, 0))  # (R, K, L)
+            costs = jnp.concatenate([cost[take].T[None], jnp.zeros((1, K + R, L), dtype)], axis=1)
+            Tn = jnp.concatenate([jnp.concatenate([Gn, tn, eye], axis=1), costs], axis=0)  # (R + 1, W, L)
         T = jnp.where(valid[None, None, :], Tn, T)
         basis = jnp.where(valid[None, :], -1, basis)
         kn = k0[take]
