@@ -52,6 +52,7 @@ MAX_PROGRAMS = 16
 _lock = threading.Lock()
 _compile_lock = threading.Lock()
 _programs: OrderedDict = OrderedDict()
+_pending: dict = {}  # key -> threading.Event: shapes a background thread (``load_in_background``) will load
 _store: Path | None = None
 _MAGIC = b"afc-jax program 1\n"
 
@@ -392,6 +393,7 @@ class ShapeCache:
                 _hold(key, entry)
             return True
 
+        load.key = key
         return load
 
     def _key(self, leaves, tree, static: dict) -> tuple:
@@ -427,6 +429,13 @@ class ShapeCache:
             if entry is not None:
                 _programs[key] = entry
         if entry is None:
+            with _lock:
+                pending = _pending.get(key)
+            if pending is not None:  # a background load of this shape has not run yet: wait for it
+                pending.wait()
+                with _lock:
+                    entry = _programs.get(key)
+        if entry is None:
             with _compile_lock:  # never two compilations at once (see ``_config.map_in_threads``)
                 with _lock:
                     entry = _programs.get(key)
@@ -444,6 +453,31 @@ class ShapeCache:
         jitted = jax.jit(functools.partial(self.fn, **static))
         compiled = jitted.lower(*jax.tree.unflatten(tree, leaves)).compile()  # here, not at the first run
         return lambda leaves: compiled(*jax.tree.unflatten(tree, leaves))
+
+
+def load_in_background(loads: list[Callable[[], bool]], name: str = "afc-jax-preload") -> threading.Thread:
+    """Run ``loads`` (of :meth:`ShapeCache.loader`) one after another in a daemon thread, started here.
+    Until a shape's load has run, a call that needs the shape waits for that load rather than for the
+    store's lock: the loading thread took that lock again for its next load before the waiting thread
+    woke (measured: the first batch of a 3D file waited 0.36 s for a second shape it did not need)."""
+    events = []
+    with _lock:
+        for load in loads:
+            events.append(_pending.setdefault(load.key, threading.Event()))
+
+    def run():
+        for load, done in zip(loads, events):
+            try:
+                load()
+            finally:
+                with _lock:
+                    if _pending.get(load.key) is done:
+                        del _pending[load.key]
+                done.set()
+
+    thread = threading.Thread(target=run, name=name, daemon=True)
+    thread.start()
+    return thread
 
 
 def _hold(key, entry) -> None:

@@ -73,26 +73,29 @@ def solve(A: Float[Array, "P n n"], b: Float[Array, "P n"]) -> Float[Array, "P n
 
 def rank(D: Float[Array, "P r c"], rtol: float) -> Int[Array, " P"]:
     """Numerical rank by Gaussian elimination with complete pivoting: the number of pivots larger than
-    ``rtol`` times the largest entry of D (the rows and columns of D should be of comparable scale)."""
+    ``rtol`` times the largest entry of D (the rows and columns of D should be of comparable scale).
+    Each step takes the column of the largest entry (a plain max over rows, then an argmax over c
+    columns) and its largest entry: one argmax over all r x c entries (a variadic reduction, slow on
+    CPU) made this 5x slower (3D scenes of four objects: 17 ms against 3.3 ms for 93 scenes)."""
     P, r, c = D.shape
     if r == 0 or c == 0:
         return jnp.zeros(P, jnp.int32)
+    D = jax.lax.stop_gradient(D)  # an integer of D: nothing to differentiate
     tol = rtol * jnp.max(jnp.abs(D), axis=(1, 2))  # (P,)
+    rows, cols = jnp.arange(r), jnp.arange(c)
 
     def step(_, state):
         A, k = state
-        flat = jnp.abs(A).reshape(P, r * c)
-        idx = jnp.argmax(flat, axis=1)
-        big = jnp.take_along_axis(flat, idx[:, None], axis=1)[:, 0]
-        ok = big > tol
-        i, j = idx // c, idx % c
-        row = jnp.take_along_axis(A, i[:, None, None], axis=1)[:, 0, :]  # (P, c)
+        colmax = jnp.max(jnp.abs(A), axis=1)  # (P, c)
+        j = jnp.argmax(colmax, axis=1)
         col = jnp.take_along_axis(A, j[:, None, None], axis=2)[:, :, 0]  # (P, r)
-        piv = jnp.take_along_axis(row, j[:, None], axis=1)[:, 0]
-        piv = jnp.where(ok, piv, 1.0)
+        i = jnp.argmax(jnp.abs(col), axis=1)
+        ok = jnp.take_along_axis(colmax, j[:, None], axis=1)[:, 0] > tol
+        row = jnp.take_along_axis(A, i[:, None, None], axis=1)[:, 0, :]  # (P, c)
+        piv = jnp.where(ok, jnp.take_along_axis(col, i[:, None], axis=1)[:, 0], 1.0)
         A = A - jnp.where(ok[:, None, None], col[:, :, None] * (row / piv[:, None])[:, None, :], 0.0)
-        keep = (jnp.arange(r)[None, :, None] != i[:, None, None]) & (jnp.arange(c)[None, None, :] != j[:, None, None])
-        A = jnp.where(ok[:, None, None] & ~keep, 0.0, A)
+        done = (rows[None, :, None] == i[:, None, None]) | (cols[None, None, :] == j[:, None, None])
+        A = jnp.where(ok[:, None, None] & done, 0.0, A)  # the pivot's row and column, exactly 0
         return A, k + ok.astype(jnp.int32)
 
     _, k = jax.lax.fori_loop(0, min(r, c), step, (D, jnp.zeros(P, jnp.int32)))

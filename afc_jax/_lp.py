@@ -600,16 +600,23 @@ def simplex_directions(
     status, value, its = (jnp.take_along_axis(x, back, axis=1) for x in (status, value, its))
     # The few programs without a verdict (a failed check, the cap) are solved again by the primal engine
     # in the same call: up to ``spare`` of them, so that a re-run (and its compilation) is rarely needed.
+    # Only where there is one (``lax.cond``): solving ``spare`` programs always cost 6-9% of a 3D batch.
     spare = max(8, -(-P * K // 64))
     flat = unfinished(status.reshape(-1))
-    (idx,) = jnp.nonzero(flat, size=spare, fill_value=P * K)
-    take = jnp.minimum(idx, P * K - 1)
-    again = simplex(G[take // K], t.reshape(-1, R)[take], tol=tol, cost=None if cost is None else cost[take // K])
-    use = (idx < P * K) & ~unfinished(again.status)
-    where = jnp.where(use, idx, P * K)  # out of range: dropped
-    status = status.reshape(-1).at[where].set(again.status, mode="drop").reshape(P, K)
-    value = value.reshape(-1).at[where].set(again.value, mode="drop").reshape(P, K)
-    its = its.reshape(-1).at[where].set(again.iterations, mode="drop").reshape(P, K)
+
+    def again(out):
+        status, value, its = out
+        (idx,) = jnp.nonzero(flat, size=spare, fill_value=P * K)
+        take = jnp.minimum(idx, P * K - 1)
+        res = simplex(G[take // K], t.reshape(-1, R)[take], tol=tol, cost=None if cost is None else cost[take // K])
+        use = (idx < P * K) & ~unfinished(res.status)
+        where = jnp.where(use, idx, P * K)  # out of range: dropped
+        status = status.reshape(-1).at[where].set(res.status, mode="drop").reshape(P, K)
+        value = value.reshape(-1).at[where].set(res.value, mode="drop").reshape(P, K)
+        its = its.reshape(-1).at[where].set(res.iterations, mode="drop").reshape(P, K)
+        return status, value, its
+
+    status, value, its = jax.lax.cond(jnp.any(flat), again, lambda out: out, (status, value, its))
     return DirectionsResult(status, value, its)
 
 

@@ -15,7 +15,7 @@ import jax
 import numpy as np
 
 from ._afc import AFCResult, analyse_batch_impl
-from ._compiled import ShapeCache, store as _compiled_store
+from ._compiled import ShapeCache, load_in_background, store as _compiled_store
 from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
 from ._contacts import model_sizes
@@ -214,12 +214,7 @@ class Analyser:
         if not loads:
             return None
 
-        def load_all():
-            for load in loads:
-                load()
-
-        self._preload = threading.Thread(target=load_all, name="afc-jax-preload", daemon=True)
-        self._preload.start()
+        self._preload = load_in_background(loads)
         return self._preload
 
     def _solve(self, idx: np.ndarray, careful: bool) -> list[dict]:

@@ -84,6 +84,29 @@ def test_ranks_match_numpy():
         assert rep["rank_DO"] == rank(ref["DO"])
 
 
+def test_rank_matches_svd_on_deficient_and_tied_matrices():
+    """The elimination's rank (``_linalg.rank``) against numpy's SVD: low-rank products, integer matrices
+    whose largest entries tie (the pivot's tie-break), zero matrices, a column scale of 1e6."""
+    from afc_jax._linalg import rank as elim_rank
+
+    rng = np.random.default_rng(7)
+    mats = []
+    for _ in range(200):
+        r, c = rng.integers(1, 13, size=2)
+        k = rng.integers(0, min(r, c) + 1)
+        if rng.random() < 0.5:
+            A = rng.normal(size=(r, k)) @ rng.normal(size=(k, c))
+        else:
+            A = (rng.integers(-2, 3, size=(r, k)) @ rng.integers(-1, 2, size=(k, c))).astype(float)
+        if rng.random() < 0.2:
+            A = A * np.logspace(0, 6, c)[None, :] / 1e3
+        mats.append(np.pad(A, [(0, 12 - r), (0, 12 - c)]))
+    with jax.enable_x64(True):
+        got = np.asarray(jax.jit(lambda D: elim_rank(D, 1e-9))(np.stack(mats)))
+    want = [rank(A) for A in mats]
+    assert got.tolist() == want
+
+
 def test_builders_are_jittable_per_scene_and_vmapped():
     scenes, batch = batch_of(gen.random_scenes(8, seed=3, dims=(2,)))
     DG = jax.jit(jax.vmap(afc_jax.build_DG))(batch)

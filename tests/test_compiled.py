@@ -253,3 +253,44 @@ def test_the_shape_with_the_most_work_is_solved_first():
     keys = list(dict.fromkeys(key for key, _, _, _ in plan))
     assert keys == sorted(work, key=lambda k: -work[k]) and len(keys) == 3
     assert sorted(j for _, part, _, _ in plan for j in part) == list(range(len(scenes)))
+
+
+def test_a_call_waits_for_the_background_load_of_its_shape():
+    """A shape whose load ``load_in_background`` has queued is taken from that load, not compiled, even
+    while the loading thread goes on to its next shapes (it used to take the store's lock again first,
+    and the waiting call then waited for loads it did not need)."""
+    import threading
+
+    import numpy as np
+
+    import afc_jax._compiled as c
+
+    job = c.ShapeCache(lambda x: x + 1.0, "test-wait")
+    x = np.zeros(3)
+    leaves, tree = __import__("jax").tree.flatten((x,))
+    order = []
+
+    def load_mine():
+        time.sleep(0.3)
+        c._hold(job._key(leaves, tree, {}), lambda xs: ("loaded", xs))
+        order.append("mine")
+        return True
+
+    def load_other():
+        time.sleep(1.0)
+        order.append("other")
+        return True
+
+    load_mine.key = job._key(leaves, tree, {})
+    load_other.key = ("another shape",)
+
+    def boom(*a, **k):
+        raise AssertionError("compiled a shape whose load was queued")
+
+    job._entry = boom
+    thread = c.load_in_background([load_mine, load_other])
+    assert isinstance(thread, threading.Thread)
+    got = job(x)
+    assert got[0] == "loaded" and order == ["mine"]  # before the second load ended
+    thread.join()
+    assert order == ["mine", "other"] and not c._pending
