@@ -18,12 +18,12 @@ from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
 from ._grasp import (
     _mass_blocks,
+    _mass_blocks_inv,
     build_DB,
     build_DG,
     build_DO,
     build_MB,
-    build_MB_inv,
-    build_V,
+    contact_edges,
     normalise,
     scales,
     sizes,
@@ -47,11 +47,17 @@ def lp_programs(scene: SceneBatch) -> tuple[Float[Array, "M1 R N"], Float[Array,
     object (eq 13), entry M the second-kind program (eq 15). Rows are zero-padded to
     R = max(q + c C, q M); N = (F + C) h edges. Padded objects get t = 0.
     """
-    q, c, _ = sizes(scene)
+    q, c, h = sizes(scene)
     M = scene.masses.shape[0]
-    W = build_DB(scene).T @ build_V(scene)  # (Mq, N): wrench of each edge force on each object
-    AV = build_DO(scene) @ build_MB_inv(scene) @ W  # (Cc, N)
+    # W = D_B^T V (Mq, N), the wrench of each edge force on each object, and A V = D_O M_B^{-1} W (Cc, N),
+    # contact by contact and object by object: V and M_B^{-1} are block-diagonal, and the dense products
+    # (mostly zeros) took 20-30 ms of a 3D batch's 100 (four objects, 16 fingers: 19 contacts)
+    cones = contact_edges(scene)  # (K, c, h): the blocks of V
+    K = cones.shape[0]
+    W = jnp.einsum("kcm,kch->mkh", build_DB(scene).reshape(K, c, M * q), cones).reshape(M * q, K * h)
     N = W.shape[1]
+    MinvW = jnp.einsum("mab,mbn->man", _mass_blocks_inv(scene), W.reshape(M, q, N)).reshape(M * q, N)
+    AV = build_DO(scene) @ MinvW  # (Cc, N)
     Cc = AV.shape[0]
     R = max(q + Cc, q * M)
     E = directions(q, W.dtype)
