@@ -504,21 +504,21 @@ def _dual_check(G, t, scale, status, value, xs, bs, *, tol_res, tol_feas, **_):
     """The checks of the dual simplex answers of a chunk, on the original equilibrated data. G: (c, R, N),
     t: (c, K, R), scale: (c, R); status, value: (c, K); xs, bs: (c, K, R). An optimal vertex (the basic structurals'
     values) must solve the equations; an infeasible verdict must come with its Farkas certificate
-    (u^T G <= 0 < u^T t). A failed check is NUMERICAL."""
-    R = G.shape[1]
+    (u^T G <= 0 < u^T t). A failed check is NUMERICAL. The basic columns are gathered as rows of G^T
+    (contiguous) and both products are dots: gathering them as columns of a (K, R, N) broadcast and
+    summing element-wise products made the checks twice as slow (a fifth of a 3D batch's time)."""
+    c, K, R = bs.shape
     N = G.shape[2]
     Gs = G / scale[:, :, None]  # (c, R, N)
     ts = t / scale[:, None, :]  # (c, K, R)
     structural = bs >= 0  # (c, K, R): row i's basic variable is a structural
-    cols = jnp.take_along_axis(
-        jnp.broadcast_to(Gs[:, None], (Gs.shape[0], t.shape[1], R, N)), jnp.clip(bs, 0, N - 1)[:, :, None, :], axis=3
-    )  # (c, K, R, R): column i is the basic column of row i
-    Bm = jnp.where(structural[:, :, None, :], cols, jnp.eye(R, dtype=G.dtype))
-    x = jnp.where(structural, jnp.maximum(xs, 0.0), 0.0)  # (c, K, R)
-    res = jnp.max(jnp.abs(jnp.sum(Bm * x[:, :, None, :], axis=3) - ts), axis=2)  # (c, K)
+    basic = jnp.take_along_axis(jnp.swapaxes(Gs, 1, 2), jnp.clip(bs, 0, N - 1).reshape(c, K * R, 1), axis=1)
+    basic = basic.reshape(c, K, R, R)  # [.., i, :]: the column of row i's basic variable
+    x = jnp.where(structural, jnp.maximum(xs, 0.0), 0.0)  # (c, K, R); an artificial's is 0
+    res = jnp.max(jnp.abs(jnp.einsum("ckir,cki->ckr", basic, x) - ts), axis=2)  # (c, K)
     bad_opt = (status == OPTIMAL) & ~(res <= tol_res)
     u = xs
-    uG = jnp.sum(u[:, :, :, None] * Gs[:, None], axis=2)  # (c, K, N)
+    uG = jnp.einsum("ckr,crn->ckn", u, Gs)  # (c, K, N)
     ut = jnp.sum(u * ts, axis=2)
     size = jnp.sum(jnp.abs(u), axis=2)
     certified = (jnp.max(uG, axis=2) <= tol_res * size) & (ut >= tol_feas * size) & jnp.isfinite(size)
@@ -592,7 +592,7 @@ def simplex_directions(
         status, value, its, xs, bs = (o.reshape((nchunk * lanes,) + o.shape[2:])[:P] for o in out)
     else:
         status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, scale, lanes, True, stop_at_infeasible, **kw)
-    # the checks, in chunks of ``lanes`` programs (their intermediates are (K, R, N) per program)
+    # the checks, in chunks of ``lanes`` programs (larger chunks measured no faster)
     parts = (chunked(G), chunked(tq), chunked(scale, 1.0)) + tuple(map(chunked, (status, value, xs, bs)))
     status, value = jax.lax.map(lambda xs: _dual_check(*xs, **kw), parts)
     status, value = (x.reshape(nchunk * lanes, K)[:P] for x in (status, value))
