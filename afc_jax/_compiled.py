@@ -428,13 +428,11 @@ class ShapeCache:
             entry = _programs.pop(key, None)
             if entry is not None:
                 _programs[key] = entry
-        if entry is None:
+            pending = _pending.get(key) if entry is None else None
+        if pending is not None:  # a background load of this shape has not run yet: wait for it
+            pending.wait()
             with _lock:
-                pending = _pending.get(key)
-            if pending is not None:  # a background load of this shape has not run yet: wait for it
-                pending.wait()
-                with _lock:
-                    entry = _programs.get(key)
+                entry = _programs.get(key)
         if entry is None:
             with _compile_lock:  # never two compilations at once (see ``_config.map_in_threads``)
                 with _lock:

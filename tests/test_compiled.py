@@ -261,18 +261,20 @@ def test_a_call_waits_for_the_background_load_of_its_shape():
     and the waiting call then waited for loads it did not need)."""
     import threading
 
+    import jax
     import numpy as np
 
     import afc_jax._compiled as c
 
     job = c.ShapeCache(lambda x: x + 1.0, "test-wait")
     x = np.zeros(3)
-    leaves, tree = __import__("jax").tree.flatten((x,))
+    leaves, tree = jax.tree.flatten((x,))
+    key = job._key(leaves, tree, {})
     order = []
 
     def load_mine():
         time.sleep(0.3)
-        c._hold(job._key(leaves, tree, {}), lambda xs: ("loaded", xs))
+        c._hold(key, lambda xs: ("loaded", xs))
         order.append("mine")
         return True
 
@@ -281,7 +283,7 @@ def test_a_call_waits_for_the_background_load_of_its_shape():
         order.append("other")
         return True
 
-    load_mine.key = job._key(leaves, tree, {})
+    load_mine.key = key
     load_other.key = ("another shape",)
 
     def boom(*a, **k):
