@@ -156,13 +156,16 @@ def analyse_batch_impl(
     careful: bool = False,
     split_kinds: bool = True,
     all_directions: bool = True,
+    spare: bool = True,
 ) -> AFCResult:
     """Traceable body of :func:`analyse_batch`. The programs are solved for the normalised scene
     (:func:`afc_jax.normalise`), so verdicts do not depend on units or position. ``split_kinds=False``
     solves the first- and second-kind programs in one call of the LP engine (padded to the larger row
     count): the program compiles in about 60% of the time, for small batches where compiling dominates.
     ``all_directions=False``: a program (an object's, or the group's) stops at its first infeasible direction,
-    whose later directions are ``SKIPPED`` (``z`` +inf): the verdicts and Q are the same, for less work."""
+    whose later directions are ``SKIPPED`` (``z`` +inf): the verdicts and Q are the same, for less work.
+    ``spare=False``: no in-call re-solve of the programs that end without a verdict (``simplex_directions``);
+    they stay unfinished, for a host driver that solves them again (``afc_jax._driver``)."""
     exact = jax.vmap(scales)(batch)
     batch, sc = jax.vmap(normalise)(batch, exact)
     G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
@@ -175,7 +178,9 @@ def analyse_batch_impl(
     # by the dual simplex method (``afc_jax._lp.simplex_directions``).
     R1, R2 = kind_rows(batch)
     stop = not all_directions
-    solve = functools.partial(simplex_directions, chunk=lp_chunk, careful=careful, stop_at_infeasible=stop)
+    solve = functools.partial(
+        simplex_directions, chunk=lp_chunk, careful=careful, stop_at_infeasible=stop, spare=spare
+    )
     if split_kinds and kinds_apart(R1, R2):
         st1, v1, it1 = solve(G[:, :M, :R1].reshape(-1, R1, N), t[:, :M, :, :R1].reshape(-1, nd, R1))
         st2, v2, it2 = solve(G[:, M, :R2], t[:, M, :, :R2])

@@ -81,10 +81,10 @@ def _compute_chunk(base, geo, static_axes, pl: Placements, start: int, size: int
     n = min(size, len(pl) - start)
     vals = pl.take(np.arange(start, start + n))
 
-    def solve(idx, careful):
+    def solve(idx, level):  # the in-call spare re-solve, then the careful settings (``_driver.LEVELS``)
         v = np.repeat(vals[idx[:1]], size, axis=0)
         v[: len(idx)] = vals[idx]
-        res = jax.device_get(_solve(base, geo, v, static_axes, careful=careful))
+        res = jax.device_get(_solve(base, geo, v, static_axes, careful=level["careful"]))
         return {key: np.asarray(a)[: len(idx)] for key, a in res.items()}
 
     return solve_with_careful_rerun(solve, n, lambda res: res["undecided"].astype(np.int64))

@@ -538,6 +538,7 @@ def simplex_directions(
     careful: bool = False,
     cost=None,
     stop_at_infeasible: bool = False,
+    spare: bool = True,
 ) -> DirectionsResult:
     """Traceable batched solve of ``min 1^T lam, G lam = t_k, lam >= 0`` for K right-hand sides per matrix.
     G: (P, R, N), t: (P, K, R); ``cost`` (P, N), non-negative, replaces the 1s (``c^T lam``).
@@ -552,12 +553,16 @@ def simplex_directions(
     had: the careful settings once reported infeasible a program that the dual method had solved).
     ``stop_at_infeasible``: once one right-hand side of a G is proven infeasible, its later ones are not
     solved (``SKIPPED``, value ``+inf``): enough for a verdict and for Q, which are then known (ignored with
-    ``careful``, which solves every one).
+    ``careful``, which solves every one). ``spare``: the few programs without a verdict are solved again in
+    the same call by the primal engine (a third of the compiled program); without it they stay unfinished,
+    for a caller that re-runs them itself (``afc-jax check``: ``afc_jax._driver``).
     """
     P, R, N = G.shape
     K = t.shape[1]
     if careful:  # the ordinary answers where they are verdicts, the careful primal ones for the rest
-        first = simplex_directions(G, t, chunk=chunk, max_iter=max_iter, bland_after=bland_after, tol=tol, cost=cost)
+        first = simplex_directions(  # no spare re-solve: the careful one below solves every program
+            G, t, chunk=chunk, max_iter=max_iter, bland_after=bland_after, tol=tol, cost=cost, spare=False
+        )
         out = simplex(
             jnp.broadcast_to(G[:, None], (P, K, R, N)).reshape(-1, R, N),
             t.reshape(-1, R),
@@ -598,6 +603,8 @@ def simplex_directions(
     status, value = (x.reshape(nchunk * lanes, K)[:P] for x in (status, value))
     back = jnp.argsort(perm, axis=1)  # to the caller's order of right-hand sides
     status, value, its = (jnp.take_along_axis(x, back, axis=1) for x in (status, value, its))
+    if not spare:
+        return DirectionsResult(status, value, its)
     # The few programs without a verdict (a failed check, the cap) are solved again by the primal engine
     # in the same call: up to ``spare`` of them, so that a re-run (and its compilation) is rarely needed.
     # Only where there is one (``lax.cond``): solving ``spare`` programs always cost 6-9% of a 3D batch.

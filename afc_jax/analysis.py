@@ -19,7 +19,7 @@ from ._compiled import ShapeCache, load_in_background, store as _compiled_store
 from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
 from ._contacts import model_sizes
-from ._driver import solve_with_careful_rerun
+from ._driver import CAREFUL, FAST, ORDINARY, solve_with_careful_rerun
 from ._lp import OPTIMAL, Status, unfinished
 from ._scene import (
     Scene,
@@ -146,9 +146,10 @@ class Analyser:
     """Driver: ``add`` scenes as they are read, ``finish`` for their rows in input order.
 
     At ``finish`` the scenes are grouped into few padded shapes (``_scene.group``) and solved in chunks
-    of at most ``chunk_scenes`` (``_batches``), ``threads`` chunks at a time. Scenes with a
-    program that ended ``MAX_ITER`` or ``NUMERICAL`` are regrouped and run again with the LP engine's
-    careful settings (``afc_jax._driver``); what is still undecided then is reported as undecided.
+    of at most ``chunk_scenes`` (``_batches``), ``threads`` chunks at a time, without the LP engine's
+    in-call spare re-solve. Scenes with a program that ended ``MAX_ITER`` or ``NUMERICAL`` are regrouped
+    and run again with it, then with the careful settings (``afc_jax._driver``); what is still undecided
+    then is reported as undecided.
     """
 
     def __init__(
@@ -207,7 +208,7 @@ class Analyser:
         with jax.enable_x64(True):  # as ``finish`` runs
             for (dim, h, M, F, C), size, split in shapes[:MAX_ANTICIPATED]:
                 load = _analyse_job.loader(
-                    blank_batch(dim, h, size, M, F, C), careful=False, split_kinds=split, all_directions=self._all
+                    blank_batch(dim, h, size, M, F, C), split_kinds=split, all_directions=self._all, **FAST
                 )
                 if load is not None:
                     loads.append(load)
@@ -217,18 +218,19 @@ class Analyser:
         self._preload = load_in_background(loads)
         return self._preload
 
-    def _solve(self, idx: np.ndarray, careful: bool) -> list[dict]:
-        """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time)."""
+    def _solve(self, idx: np.ndarray, level: dict) -> list[dict]:
+        """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time), with the LP
+        settings ``level`` (``afc_jax._driver``)."""
         out: list = [None] * len(idx)
         pos = {int(k): j for j, k in enumerate(idx)}
-        kw = dict(careful=careful, all_directions=self._all or careful)
+        kw = dict(level, all_directions=self._all or level["careful"])
         solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], split_kinds=pb[2], **kw)))  # noqa: E731
         prepare = lambda pb: _analyse_job.prepare(pb[1], split_kinds=pb[2], **kw)  # noqa: E731
         batches = self._batches([int(k) for k in idx])
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
                 out[pos[k]] = row
-            if self.progress is not None and not careful:
+            if self.progress is not None and level is FAST:
                 self.progress(len(part))
         return out
 
@@ -270,7 +272,12 @@ class Analyser:
 
     @float64
     def finish(self) -> list[dict]:
-        out = solve_with_careful_rerun(self._solve, len(self.scenes), lambda rows: [r["undecided"] for r in rows])
+        # the dual method alone first (its compiled program is a third smaller than with the in-call spare
+        # re-solve, and loads faster); the few scenes it leaves unfinished are solved again with the spare
+        # re-solve, then carefully
+        out = solve_with_careful_rerun(
+            self._solve, len(self.scenes), lambda rows: [r["undecided"] for r in rows], (FAST, ORDINARY, CAREFUL)
+        )
         if self.distances:
             self._distances(out)
         for row in out:

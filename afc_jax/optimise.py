@@ -199,8 +199,8 @@ def _verdicts(base, surf, objs, u, clearance, kind: str):
     of numpy arrays (the :class:`AFCResult` fields, ``free``: no finger inside another object, ``ok``: the
     kind holds, decided, free; ``Q``: its quality where ok, else 0)."""
 
-    def solve(idx, careful):
-        res, free = jax.device_get(_exact(base, surf, objs, u, clearance, careful=careful))
+    def solve(idx, level):  # the in-call spare re-solve, then the careful settings (``_driver.LEVELS``)
+        res, free = jax.device_get(_exact(base, surf, objs, u, clearance, careful=level["careful"]))
         out = {f.name: np.asarray(getattr(res, f.name)) for f in dataclasses.fields(res)}
         out["free"] = np.asarray(free)
         return {key: v[idx] for key, v in out.items()}

@@ -179,8 +179,10 @@ thread = analyser.anticipate([size for f in files for size in f.sizes()])
 assert thread is not None
 thread.join()
 held = c.programs_held()
-def boom(*a, **k):
-    raise AssertionError("a shape was loaded or compiled after anticipate")
+entry = an._analyse_job._entry
+def boom(key, static, *a):  # the first pass's shapes were all anticipated; a re-run's are not
+    assert static["careful"] or static["spare"], "a shape was loaded or compiled after anticipate"
+    return entry(key, static, *a)
 an._analyse_job._entry = boom
 for f in files:
     for rec in f.records():
@@ -192,8 +194,9 @@ print(held, len({an._shape_key(item) for item in analyser._batches(list(range(le
 
 def test_the_shapes_a_file_needs_are_loaded_while_it_is_read(tmp_path):
     """``Analyser.anticipate`` (the CLI's ``check``): from the sizes the scenes' JSON gives, before they are
-    validated, the stored executables of every shape the batch will use are loaded in a background thread,
-    and ``finish`` then loads and compiles nothing."""
+    validated, the stored executables of every shape the batch's first pass will use are loaded in a
+    background thread, and ``finish`` then loads and compiles nothing for it (a re-run of the few scenes
+    it leaves unfinished, ``afc_jax._driver``, has shapes of its own: scene 35 of these needs one)."""
     files = [str(ROOT / "examples" / f"{f}.json") for f in ("paper_case1", "paper_case3", "spheres2_four_fingers")]
     lines = tmp_path / "scenes.jsonl"
     from afc_jax import generate as gen

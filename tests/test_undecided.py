@@ -65,18 +65,44 @@ def test_still_unfinished_is_null_with_warning(monkeypatch):
 def test_the_driver_keeps_a_careful_answer_only_where_it_is_better():
     import numpy as np
 
-    from afc_jax._driver import solve_with_careful_rerun
+    from afc_jax._driver import CAREFUL, LEVELS, ORDINARY, solve_with_careful_rerun
 
     calls = []
 
-    def solve(idx, careful):  # item 1 finishes carefully; item 3 stays unfinished either way
+    def solve(idx, level):  # item 1 finishes carefully; item 3 stays unfinished either way
+        careful = level["careful"]
         calls.append((list(idx), careful))
         left = np.array([0, 2, 0, 1, 0])[idx] if not careful else np.array([0, 0, 0, 1, 0])[idx]
         return {"left": left, "value": idx * (10 if careful else 1)}
 
+    assert LEVELS == (ORDINARY, CAREFUL)
     out = solve_with_careful_rerun(solve, 5, lambda r: r["left"])
     assert calls == [([0, 1, 2, 3, 4], False), ([1, 3], True)]
     assert out["value"].tolist() == [0, 10, 2, 3, 4] and out["left"].tolist() == [0, 0, 0, 1, 0]
-    rows = solve_with_careful_rerun(lambda idx, c: [{"left": 0 if c else 1, "c": c} for _ in idx], 2,
-                                    lambda rows: [r["left"] for r in rows])  # fmt: skip
+    rows = solve_with_careful_rerun(lambda idx, c: [{"left": 0 if c["careful"] else 1, "c": c["careful"]} for _ in idx],
+                                    2, lambda rows: [r["left"] for r in rows])  # fmt: skip
     assert rows == [{"left": 0, "c": True}] * 2
+
+
+def test_the_driver_tries_each_level_on_what_the_previous_ones_left():
+    """Three levels (``afc-jax check``'s): each later level sees only the items still unfinished, and its
+    answer is kept only where it has fewer unfinished programs."""
+    import numpy as np
+
+    from afc_jax._driver import CAREFUL, FAST, ORDINARY, solve_with_careful_rerun
+
+    left = {"fast": [0, 3, 1, 2, 0], "ordinary": [0, 0, 1, 1, 0], "careful": [0, 0, 0, 2, 0]}
+    name = {id(FAST): "fast", id(ORDINARY): "ordinary", id(CAREFUL): "careful"}
+    calls = []
+
+    def solve(idx, level):
+        here = name[id(level)]
+        calls.append((list(idx), here))
+        return {"left": np.array(left[here])[idx], "by": np.array([here] * len(idx), dtype=object)}
+
+    out = solve_with_careful_rerun(solve, 5, lambda r: r["left"], (FAST, ORDINARY, CAREFUL))
+    # item 1 finished by the spare re-solve, item 2 only carefully, item 3 kept its ordinary answer (1 left,
+    # the careful one had 2)
+    assert calls == [([0, 1, 2, 3, 4], "fast"), ([1, 2, 3], "ordinary"), ([2, 3], "careful")]
+    assert out["by"].tolist() == ["fast", "ordinary", "careful", "ordinary", "fast"]
+    assert out["left"].tolist() == [0, 0, 0, 1, 0]
