@@ -7,7 +7,7 @@ so they are used only for the items (scenes, placements, starts) that need them,
 answer replaces its first one only when it has fewer unfinished programs; what is still unfinished then is
 reported as undecided by the caller, never turned into a verdict.
 
-The settings are tried in ``levels``, each a dict of keyword arguments for the caller's jobs: by default
+The settings are tried in ``levels``, each a read-only mapping of keyword arguments for the caller's jobs: by default
 :data:`ORDINARY` then :data:`CAREFUL`. ``afc-jax check`` starts with :data:`FAST` (no in-call spare
 re-solve: a compiled program a third smaller, which loads and runs faster) and re-runs only the scenes that
 need it with :data:`ORDINARY`, then :data:`CAREFUL`.
@@ -15,24 +15,25 @@ need it with :data:`ORDINARY`, then :data:`CAREFUL`.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from types import MappingProxyType
 from typing import TypeVar
 
 import numpy as np
 
 Results = TypeVar("Results", dict, list)
 
-FAST = {"careful": False, "spare": False}  # the dual simplex method alone
-ORDINARY = {"careful": False, "spare": True}  # and a primal re-solve, in the same call, of what it left
-CAREFUL = {"careful": True, "spare": False}  # every program again with the careful settings
+FAST = MappingProxyType({"careful": False, "spare": False})  # the dual simplex method alone
+ORDINARY = MappingProxyType({"careful": False, "spare": True})  # and a primal re-solve, in the call, of what it left
+CAREFUL = MappingProxyType({"careful": True, "spare": False})  # every program again with the careful settings
 LEVELS = (ORDINARY, CAREFUL)
 
 
 def solve_with_careful_rerun(
-    solve: Callable[[np.ndarray, dict], Results],
+    solve: Callable[[np.ndarray, Mapping], Results],
     n: int,
     unfinished: Callable[[Results], np.ndarray],
-    levels: Sequence[dict] = LEVELS,
+    levels: Sequence[Mapping] = LEVELS,
 ) -> Results:
     """``solve(idx, level)`` answers the items ``idx`` (an index array) with the settings ``level`` (one of
     ``levels``) as a dict of numpy arrays with a leading item axis, or as a list with one entry per item;

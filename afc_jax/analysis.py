@@ -146,10 +146,10 @@ class Analyser:
     """Driver: ``add`` scenes as they are read, ``finish`` for their rows in input order.
 
     At ``finish`` the scenes are grouped into few padded shapes (``_scene.group``) and solved in chunks
-    of at most ``chunk_scenes`` (``_batches``), ``threads`` chunks at a time, without the LP engine's
-    in-call spare re-solve. Scenes with a program that ended ``MAX_ITER`` or ``NUMERICAL`` are regrouped
-    and run again with it, then with the careful settings (``afc_jax._driver``); what is still undecided
-    then is reported as undecided.
+    of at most ``chunk_scenes`` (``_batches``), ``threads`` chunks at a time (without details or distances,
+    without the LP engine's in-call spare re-solve). Scenes with a program that ended ``MAX_ITER`` or
+    ``NUMERICAL`` are regrouped and run again (with it, where the first pass went without), then with the
+    careful settings (``afc_jax._driver``); what is still undecided then is reported as undecided.
     """
 
     def __init__(
@@ -169,6 +169,11 @@ class Analyser:
         # every direction's value where the rows show them (details) or the distances need them; else each
         # program stops at its first infeasible direction (the verdicts and Q are the same)
         self._all = details or distances
+        # Without them, a first pass without the in-call spare re-solve (``afc_jax._driver.FAST``): its
+        # compiled program is a third smaller and loads faster, and stopping at the first infeasible
+        # direction leaves almost nothing unfinished (no scene of the benchmark's files). Solving every
+        # direction leaves more (14 of its 2,555 3D scenes), and a re-run pass for them cost more than it saved.
+        self._levels = (ORDINARY, CAREFUL) if self._all else (FAST, ORDINARY, CAREFUL)
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
@@ -208,7 +213,7 @@ class Analyser:
         with jax.enable_x64(True):  # as ``finish`` runs
             for (dim, h, M, F, C), size, split in shapes[:MAX_ANTICIPATED]:
                 load = _analyse_job.loader(
-                    blank_batch(dim, h, size, M, F, C), split_kinds=split, all_directions=self._all, **FAST
+                    blank_batch(dim, h, size, M, F, C), split_kinds=split, all_directions=self._all, **self._levels[0]
                 )
                 if load is not None:
                     loads.append(load)
@@ -218,7 +223,7 @@ class Analyser:
         self._preload = load_in_background(loads)
         return self._preload
 
-    def _solve(self, idx: np.ndarray, level: dict) -> list[dict]:
+    def _solve(self, idx: np.ndarray, level) -> list[dict]:
         """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time), with the LP
         settings ``level`` (``afc_jax._driver``)."""
         out: list = [None] * len(idx)
@@ -230,7 +235,7 @@ class Analyser:
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
             for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
                 out[pos[k]] = row
-            if self.progress is not None and level is FAST:
+            if self.progress is not None and level is self._levels[0]:
                 self.progress(len(part))
         return out
 
@@ -272,11 +277,8 @@ class Analyser:
 
     @float64
     def finish(self) -> list[dict]:
-        # the dual method alone first (its compiled program is a third smaller than with the in-call spare
-        # re-solve, and loads faster); the few scenes it leaves unfinished are solved again with the spare
-        # re-solve, then carefully
         out = solve_with_careful_rerun(
-            self._solve, len(self.scenes), lambda rows: [r["undecided"] for r in rows], (FAST, ORDINARY, CAREFUL)
+            self._solve, len(self.scenes), lambda rows: [r["undecided"] for r in rows], self._levels
         )
         if self.distances:
             self._distances(out)
