@@ -1,6 +1,7 @@
 """Unfinished programs: re-run with careful settings, and reported as undecided if they stay unfinished."""
 
 import numpy as np
+import pytest
 
 import afc_jax
 import afc_jax.analysis as analysis
@@ -106,3 +107,30 @@ def test_the_driver_tries_each_level_on_what_the_previous_ones_left():
     assert calls == [([0, 1, 2, 3, 4], "fast"), ([1, 2, 3], "ordinary"), ([2, 3], "careful")]
     assert out["by"].tolist() == ["fast", "ordinary", "careful", "ordinary", "fast"]
     assert out["left"].tolist() == [0, 0, 0, 1, 0]
+
+
+def test_a_first_pass_without_the_spare_re_solve_gives_the_same_verdicts():
+    """``analyse`` without distances or details starts without the in-call spare re-solve (``_driver.FAST``)
+    and re-runs what that leaves; with details (every direction solved) it starts with it. The verdicts and
+    Q agree, on scenes where the first pass leaves something unfinished too (scene 35 of these: three
+    second-kind directions NUMERICAL here)."""
+    import jax
+
+    from afc_jax._driver import FAST
+
+    scenes = [afc_jax.parse_scene(s) for s in gen.random_scenes(40, seed=11)]
+    an = analysis.Analyser(distances=False)
+    for s in scenes:
+        an.add(s)
+    with jax.enable_x64(True):
+        first = an._solve(np.arange(len(scenes)), FAST)
+    left = [k for k, row in enumerate(first) if row["undecided"]]
+    fast = afc_jax.analyse(scenes, distances=False)
+    ordinary = afc_jax.analyse(scenes, distances=False, details=True)
+    for a, b in zip(fast, ordinary):
+        for kind in ("first_kind", "second_kind"):
+            assert a[kind]["holds"] == b[kind]["holds"] is not None
+            assert a[kind]["quality"] == pytest.approx(b[kind]["quality"], rel=1e-9, abs=1e-12)
+        assert a["first_kind"]["per_object"] == b["first_kind"]["per_object"]
+    assert all(None not in r["first_kind"]["per_object"] for r in fast)
+    print("left unfinished by the first pass:", left)  # the re-run path is exercised where this is not empty
