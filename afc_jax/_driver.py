@@ -7,10 +7,11 @@ so they are used only for the items (scenes, placements, starts) that need them,
 answer replaces its first one only when it has fewer unfinished programs; what is still unfinished then is
 reported as undecided by the caller, never turned into a verdict.
 
-The settings are tried in ``levels``, each a read-only mapping of keyword arguments for the caller's jobs: by default
-:data:`ORDINARY` then :data:`CAREFUL`. ``afc-jax check`` starts with :data:`FAST` (no in-call spare
-re-solve: a compiled program a third smaller, which loads and runs faster) and re-runs only the scenes that
-need it with :data:`ORDINARY`, then :data:`CAREFUL`.
+The settings are tried in ``levels``, each a read-only mapping of keyword arguments for the caller's
+jobs: by default :data:`ORDINARY` then :data:`CAREFUL`. ``afc-jax check --no-distance`` (the analysis
+without details or distances) starts with :data:`FAST` (no in-call spare re-solve: a compiled program a
+third smaller, which loads and runs faster) and re-runs only the scenes that need it with :data:`ORDINARY`,
+then :data:`CAREFUL`.
 """
 
 from __future__ import annotations
@@ -42,8 +43,6 @@ def solve_with_careful_rerun(
     later answer where it has fewer unfinished programs)."""
     out = solve(np.arange(n), levels[0])
     bad = np.array(unfinished(out))
-    if not isinstance(out, list):
-        out = {key: np.array(v) for key, v in out.items()}
     for level in levels[1:]:
         idx = np.flatnonzero(bad)
         if not len(idx):
@@ -56,6 +55,10 @@ def solve_with_careful_rerun(
             for j in np.flatnonzero(better):
                 out[idx[j]] = again[j]
             continue
+        merged = {}  # a new dict of new arrays, only where something is merged (the caller's stay as they are)
         for key, v in out.items():
+            v = np.array(v)
             v[idx[better]] = np.asarray(again[key])[better]
+            merged[key] = v
+        out = merged
     return out
