@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import functools
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from ._pytree import pytree
 from ._grasp import (
     _mass_blocks,
     _mass_blocks_inv,
@@ -75,7 +75,8 @@ def lp_programs(scene: SceneBatch) -> tuple[Float[Array, "M1 R N"], Float[Array,
     return G, t
 
 
-class AFCResult(eqx.Module):
+@pytree
+class AFCResult:
     """Verdicts and measures for a batch of scenes (leading axis B; M padded objects).
 
     ``*_holds``: every program of that kind is feasible. ``*_decided``: the verdict is certain (all

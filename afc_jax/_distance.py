@@ -21,11 +21,11 @@ The signed margin is the unit-free Q where the kind holds and -D where it fails:
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from ._pytree import pytree
 from ._afc import kind_rows, lp_programs
 from ._contacts import kinds_apart
 from ._grasp import normalise
@@ -117,7 +117,8 @@ def relative_residual(G, t, x):
     return jnp.where(tn > 0, jnp.sqrt(jnp.sum(r * r, axis=1) / safe + 1e-300), 0.0)
 
 
-class Distance(eqx.Module):
+@pytree
+class Distance:
     """Distances to AFC of a batch (B scenes, M padded objects): ``first_per_object`` (B, M), ``first``
     and ``second`` (B,), each in [0, 1], 0 exactly where the kind holds; ``converged`` (B,)."""
 
@@ -201,7 +202,8 @@ def margin(holds, quality_unitless, dist):
     return jnp.where(holds, quality_unitless, -dist)
 
 
-class Margin(eqx.Module):
+@pytree
+class Margin:
     """Signed margins of a batch (B,): the unit-free Q where the kind holds, minus the distance to AFC
     where it fails; and the distances themselves."""
 

@@ -7,11 +7,11 @@ contacts give zero rows/columns, so they change no rank and no verdict.
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ._pytree import pytree, replace
 from ._contacts import cone_edges, model_sizes, point_jacobian
 from ._linalg import inv_sym3
 from ._scene import SceneBatch
@@ -133,7 +133,8 @@ def build_DG(scene: SceneBatch) -> Float[Array, "Mq q"]:
     return blk.reshape(-1, q)
 
 
-class Scales(eqx.Module):
+@pytree
+class Scales:
     """Characteristic scales of a scene: its group mass centre ``p_G``, mean object mass ``mass`` and the
     group's radius of gyration about p_G ``length`` (L^2 = (sum_i m_i |p_i - p_G|^2 + sum_i J_i) / sum_i m_i,
     J_i the object's polar moment: I_i in 2D, trace(H_i)/2 in 3D). All three are invariant under
@@ -177,15 +178,19 @@ def normalise(scene: SceneBatch, exact: Scales | None = None, *, pow2: bool = Tr
     inertias = jnp.where(
         inside[:, None, None], scene.inertias / (mass * length**2), jnp.eye(k, dtype=scene.inertias.dtype)
     )
-    out = eqx.tree_at(
-        lambda s: (s.positions, s.masses, s.inertias, s.finger_points, s.contact_points),
+    out = replace(
         scene,
-        (scene.positions / length, masses, inertias, scene.finger_points / length, scene.contact_points / length),
+        positions=scene.positions / length,
+        masses=masses,
+        inertias=inertias,
+        finger_points=scene.finger_points / length,
+        contact_points=scene.contact_points / length,
     )
     return out, Scales(sc.centre, mass, length)
 
 
-class GraspMatrices(eqx.Module):
+@pytree
+class GraspMatrices:
     """The matrices of eqs (3)-(8), (14) for a batch (leading axis B), padded."""
 
     D_CB: Float[Array, "*b Fc Mq"]

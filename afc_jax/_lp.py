@@ -31,12 +31,12 @@ import enum
 import functools
 from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, Int
 
+from ._pytree import pytree
 from ._linalg import solve as _linalg_solve
 
 
@@ -79,7 +79,8 @@ class SimplexResult(NamedTuple):
     basis: Int[Array, "P R"]  # the column basic in each row; -1 where an artificial is (a redundant row)
 
 
-class LPResult(eqx.Module):
+@pytree
+class LPResult:
     """Result of a batch of programs (leading axes are batch axes).
 
     status: result code per program (OPTIMAL, INFEASIBLE, MAX_ITER, NUMERICAL).

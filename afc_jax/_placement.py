@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import dataclasses
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import ArrayLike, Bool, Float, Int
 
+from ._pytree import pytree, static
 from . import _surface
 from ._afc import analyse_batch_impl
 from ._distance import distance, margin
@@ -39,7 +39,8 @@ FINGER_KINDS = PLACE_KINDS + ("finger_object",)
 KINDS = FINGER_KINDS + ("object_position", "mu")
 
 
-class Geometry(eqx.Module):
+@pytree
+class Geometry:
     """What placements need besides the base scene: the objects' surfaces and, for a sweep that moves a
     shaped object with automatic contacts, the object contacts at each value of that axis (V values)."""
 
@@ -50,9 +51,9 @@ class Geometry(eqx.Module):
     table_normals: Float[ArrayLike, "V C d"]
     table_mu: Float[ArrayLike, "V C"]
     table_mask: Bool[ArrayLike, "V C"]
-    table_axis: int = eqx.field(static=True, default=-1)  # which axis the table follows; -1: none
-    margins: bool = eqx.field(static=True, default=False)  # also compute the signed margins (spec "margin")
-    round_only: bool = eqx.field(static=True, default=False)  # every object a disc/sphere about its mass centre
+    table_axis: int = static(default=-1)  # which axis the table follows; -1: none
+    margins: bool = static(default=False)  # also compute the signed margins (spec "margin")
+    round_only: bool = static(default=False)  # every object a disc/sphere about its mass centre
 
 
 def _unit_rows(x):

@@ -29,11 +29,11 @@ LP value are zero almost everywhere and are returned as such).
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+from ._pytree import pytree, replace
 from ._afc import lp_programs, unit_factors
 from ._grasp import normalise
 from ._linalg import solve
@@ -79,14 +79,11 @@ def _unit_normals(batch: SceneBatch) -> SceneBatch:
         norm = jnp.linalg.norm(jnp.where(jnp.any(n != 0, axis=-1, keepdims=True), n, 1.0), axis=-1, keepdims=True)
         return n / norm
 
-    return eqx.tree_at(
-        lambda b: (b.finger_normals, b.contact_normals),
-        batch,
-        (unit(batch.finger_normals), unit(batch.contact_normals)),
-    )
+    return replace(batch, finger_normals=unit(batch.finger_normals), contact_normals=unit(batch.contact_normals))
 
 
-class Quality(eqx.Module):
+@pytree
+class Quality:
     """Quality of a batch (leading axis B; M padded objects): Q_first per object (0 for padded objects),
     Q_first = min over objects, Q_second. Exact values are 0 where the kind fails."""
 
@@ -174,5 +171,13 @@ def quality_and_grad(batch: SceneBatch, kind: str = "second", tau: float | None 
         Q = getattr(quality(b, tau, softness), kind)
         return jnp.sum(Q), Q
 
-    (_, Q), g = eqx.filter_value_and_grad(total, has_aux=True)(batch)
-    return Q, g
+    leaves, tree = jax.tree.flatten(batch)
+    real = [jnp.issubdtype(jnp.result_type(x), jnp.inexact) for x in leaves]
+
+    def of_floats(floats):  # the float fields differentiated, the others (indices, masks) held
+        it = iter(floats)
+        return total(jax.tree.unflatten(tree, [next(it) if f else x for x, f in zip(leaves, real)]))
+
+    (_, Q), g = jax.value_and_grad(of_floats, has_aux=True)([x for x, f in zip(leaves, real) if f])
+    it = iter(g)
+    return Q, jax.tree.unflatten(tree, [next(it) if f else None for f in real])

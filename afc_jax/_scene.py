@@ -16,11 +16,11 @@ from pathlib import Path
 from typing import Any
 from collections.abc import Sequence
 
-import equinox as eqx
 import jax
 import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
+from ._pytree import pytree, static
 from ._auto_contacts import auto_contacts, scene_size
 from ._contacts import kinds_apart, model_sizes, program_shape
 from ._shapes import ROUND, object_mass, parse_shape, round_shape
@@ -370,7 +370,8 @@ def _auto(data: dict, dim: int, shapes: list) -> tuple[list, list, list, list]:
 # ---------------------------------------------------------------------------------- batched pytree
 
 
-class SceneBatch(eqx.Module):
+@pytree
+class SceneBatch:
     """A batch of scenes of one padded shape: leading batch axes ``*b`` (none for the one scene a builder
     sees under ``jax.vmap``); sizes are static fields. Arrays are numpy on the host, jax inside jit.
 
@@ -391,8 +392,8 @@ class SceneBatch(eqx.Module):
     contact_normals: Float[ArrayLike, "*b C d"]
     contact_mu: Float[ArrayLike, "*b C"]
     contact_mask: Bool[ArrayLike, "*b C"]
-    dim: int = eqx.field(static=True)
-    friction_edges: int = eqx.field(static=True)
+    dim: int = static()
+    friction_edges: int = static()
 
 
 def bucket_size(x: int) -> int:

@@ -10,16 +10,18 @@ Each object is one of three kinds (``kind``): ``ROUND`` (disc or sphere: ``centr
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
+
+from ._pytree import pytree
 
 ROUND, FACETS, CYLINDER = 0, 1, 2
 _EPS = 1e-12
 
 
-class Surfaces(eqx.Module):
+@pytree
+class Surfaces:
     """The surfaces of a scene's M objects, padded (T facets, K planes, V perimeter vertices, S sites).
 
     ``sites`` / ``site_normals`` are surface samples with inward normals (``finger_site`` axes); the

@@ -166,10 +166,11 @@ class Analyser:
         self.threads = host_threads() if threads is None else threads
         self.details = details
         self.distances = distances
-        # every direction's value where the rows show them (details) or the distances need them; else each
-        # program stops at its first infeasible direction (the verdicts and Q are the same)
-        self._all = details or distances
-        # Without them, a first pass without the in-call spare re-solve (``afc_jax._driver.FAST``): its
+        # every direction's value where the rows show them (details); else each program stops at its first
+        # infeasible direction (the verdicts and Q are the same) and the distances solve the directions it
+        # left (``SKIPPED``) with those it found infeasible: a feasible one has distance 0 either way
+        self._all = details
+        # Without details, a first pass without the in-call spare re-solve (``afc_jax._driver.FAST``): its
         # compiled program is a third smaller and loads faster, and stopping at the first infeasible
         # direction leaves almost nothing unfinished (no scene of the benchmark's files). Solving every
         # direction leaves more (14 of its 2,555 3D scenes), and a re-run pass for them cost more than it saved.

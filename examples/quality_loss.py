@@ -1,6 +1,7 @@
 """Q as a loss term in a user's own JAX optimisation (the README's example): run python examples/quality_loss.py."""
 
-import equinox as eqx
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import optax
@@ -17,7 +18,7 @@ start = jnp.deg2rad(jnp.array([200.0, 80.0, 320.0]))
 
 def grasp(angles):  # finger f at angles[f] on its unit disc
     u = jnp.stack([jnp.cos(angles), jnp.sin(angles)], axis=-1)
-    return eqx.tree_at(lambda b: (b.finger_points, b.finger_normals), batch, ((centres + u)[None], (-u)[None]))
+    return dataclasses.replace(batch, finger_points=(centres + u)[None], finger_normals=(-u)[None])
 
 
 def loss(angles, tau):

@@ -61,6 +61,27 @@ def test_distance_is_zero_exactly_where_the_kind_holds(oracle_style):
         assert len(ds) > 30 and min(ds) > 1e3 * TOL, (kind, min(ds))
 
 
+def test_distances_after_an_analysis_that_stops_equal_those_after_every_direction(oracle_style):
+    """Without details the analysis stops at each program's first infeasible direction and the distance job
+    also solves the directions it skipped; with details every direction is solved first. Same verdicts and
+    Q, distances equal to rounding, and the stopping analysis did leave directions unsolved."""
+    scenes, reps = oracle_style
+    full = afc_jax.analyse(scenes, details=True)
+    three = [afc_jax.parse_scene(x) for x in scenes[:60] if x["dim"] == 3]
+    with jax.enable_x64(True):
+        res = analyse_batch_impl(afc_jax.pack(three), all_directions=False)
+    skipped = int(afc_jax.Status.SKIPPED)
+    assert (np.asarray(res.status_first) == skipped).any() and (np.asarray(res.status_second) == skipped).any()
+    for a, b in zip(reps, full):
+        assert a["first_kind"]["per_object"] == b["first_kind"]["per_object"]
+        for kind in ("first_kind", "second_kind"):
+            assert a[kind]["holds"] == b[kind]["holds"] and a[kind]["quality"] == b[kind]["quality"]
+            assert a[kind]["distance"] == pytest.approx(b[kind]["distance"], rel=1e-9, abs=1e-15)
+        assert a["first_kind"]["distance_per_object"] == pytest.approx(
+            b["first_kind"]["distance_per_object"], rel=1e-9, abs=1e-15
+        )
+
+
 @pytest.mark.parametrize("units", ["inch_pound", "shifted_10_sizes"])
 def test_distance_does_not_depend_on_units_or_position(oracle_style, units):
     scenes, base = oracle_style
