@@ -179,20 +179,54 @@ class Analyser:
         self.progress = progress
         self.scenes: list[Scene] = []
         self._preload: threading.Thread | None = None
+        # the first pass's chunk shape of each scene, ``(key, size, split)``: the distances solve the failing
+        # scenes at these shapes, whose executables start loading as soon as a chunk shows a failing scene
+        self._shape_of: dict[int, tuple] = {}
+        self._distance_loads: dict[tuple, threading.Thread | None] = {}
 
     def add(self, scene: Scene) -> int:
         self.scenes.append(scene)
         return len(self.scenes) - 1
 
-    def _batches(self, idx: list[int]):
+    def _batches(self, idx: list[int], record: bool = False):
         """``(part, batch, split)`` for ``scenes[idx]``, in the chunks of :func:`_plan` (each chunk's last
-        slots padded with its first scene: one shape per group)."""
+        slots padded with its first scene: one shape per group). ``record``: keep each scene's chunk shape."""
         for key, part, size, split in _plan([self.scenes[k] for k in idx], self.threads, self.chunk_scenes):
-            dim, h, M, F, C = key
             part = [idx[j] for j in part]
-            chunk = [self.scenes[j] for j in part]
-            chunk += [chunk[0]] * (size - len(part))  # same shape
-            yield part, pack(chunk, M=M, F=F, C=C), split
+            if record:
+                for k in part:
+                    self._shape_of[k] = (key, size, split)
+            yield (*self._chunk(part, key, size), split)
+
+    def _chunk(self, part: list[int], key: tuple, size: int):
+        """``(part, batch)``: ``scenes[part]`` packed at shape ``key``, padded to ``size`` with its first scene."""
+        dim, h, M, F, C = key
+        chunk = [self.scenes[j] for j in part]
+        chunk += [chunk[0]] * (size - len(part))  # same shape
+        return part, pack(chunk, M=M, F=F, C=C)
+
+    def _distance_batches(self, idx: list[int]):
+        """``(part, batch, split)`` for the distances of ``scenes[idx]``: grouped by their first-pass chunk
+        shape and packed densely in chunks of that shape (so its executable can be loaded ahead:
+        ``_anticipate_distances``), the most work first."""
+        by: dict[tuple, list[int]] = {}
+        for k in idx:
+            by.setdefault(self._shape_of[k], []).append(k)
+        for (key, size, split), members in sorted(by.items(), key=lambda kv: -len(kv[1]) * solve_seconds(kv[0][0])):
+            for start in range(0, len(members), size):
+                yield (*self._chunk(members[start : start + size], key, size), split)
+
+    def _anticipate_distances(self, shape: tuple) -> None:
+        """Start loading, in a background thread, the stored distance executable of a first-pass chunk
+        ``shape`` (``(key, size, split)``) once one of its scenes fails a kind (nothing where none is kept)."""
+        if shape in self._distance_loads or _compiled_store() is None:
+            return
+        (dim, h, M, F, C), size, split = shape
+        blank = blank_batch(dim, h, size, M, F, C)
+        nd = 2 * model_sizes(dim, h)[0]
+        need = (np.zeros((size, blank.masses.shape[1], nd), bool), np.zeros((size, nd), bool))
+        load = _distance_job.loader(blank, need, careful=False, split_kinds=split)
+        self._distance_loads[shape] = None if load is None else load_in_background([load], "afc-jax-preload-distance")
 
     def anticipate(self, sizes: Sequence[tuple | None]) -> threading.Thread | None:
         """Start loading, in a background thread, the stored executables of the shapes that scenes of
@@ -232,10 +266,14 @@ class Analyser:
         kw = dict(level, all_directions=self._all or level["careful"])
         solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], split_kinds=pb[2], **kw)))  # noqa: E731
         prepare = lambda pb: _analyse_job.prepare(pb[1], split_kinds=pb[2], **kw)  # noqa: E731
-        batches = self._batches([int(k) for k in idx])
+        first = level is self._levels[0]
+        batches = self._batches([int(k) for k in idx], record=first)
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
-            for k, row in zip(part, _rows(res, part, self.scenes, self.details)):
+            rows = _rows(res, part, self.scenes, self.details)
+            for k, row in zip(part, rows):
                 out[pos[k]] = row
+            if first and self.distances and not all(r["first_kind"] and r["second_kind"] for r in rows):
+                self._anticipate_distances(self._shape_of[part[0]])
             if self.progress is not None and level is self._levels[0]:
                 self.progress(len(part))
         return out
@@ -262,7 +300,8 @@ class Analyser:
             part, batch, split = pb
             _distance_job.prepare(batch, _needed_directions(out, part, batch), careful=False, split_kinds=split)
 
-        for part, d in map_in_threads(solve, self._batches(idx), self.threads, key=_shape_key, prepare=prepare):
+        batches = self._distance_batches(idx)
+        for part, d in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
             for b, k in enumerate(part):
                 row, m = out[k], self.scenes[k].m
                 if not d.converged[b]:  # still unfinished: no distance rather than a wrong one
@@ -285,8 +324,9 @@ class Analyser:
             self._distances(out)
         for row in out:
             row.pop("_need", None)
-        if self._preload is not None:  # done by now (loads of shapes not needed after all)
-            self._preload.join()
+        for thread in [self._preload, *self._distance_loads.values()]:
+            if thread is not None:  # done by now (loads of shapes not needed after all)
+                thread.join()
         return out
 
 

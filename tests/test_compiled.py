@@ -174,7 +174,7 @@ import sys, afc_jax, afc_jax._compiled as c, afc_jax.analysis as an
 from afc_jax import io
 afc_jax.enable_caches(sys.argv[1])
 files = [io.open_scene_file(f) for f in sys.argv[2:]]
-analyser = an.Analyser(distances=False)
+analyser = an.Analyser(details=False)  # as the CLI's check: the first pass of afc_jax.analyse (STORE_SCRIPT)
 thread = analyser.anticipate([size for f in files for size in f.sizes()])
 assert thread is not None
 thread.join()
@@ -184,10 +184,16 @@ def boom(key, static, *a):  # the first pass's shapes were all anticipated; a re
     assert static["careful"] or static["spare"], "a shape was loaded or compiled after anticipate"
     return entry(key, static, *a)
 an._analyse_job._entry = boom
+dentry = an._distance_job._entry
+def dboom(key, static, *a):  # the distances' shapes are those of the first pass: loaded once a scene failed
+    assert static["careful"], "a distance shape was loaded or compiled in the main thread"
+    return dentry(key, static, *a)
+an._distance_job._entry = dboom
 for f in files:
     for rec in f.records():
         analyser.add(rec.scene)
 rows = analyser.finish()
+assert analyser._distance_loads and all(t is not None for t in analyser._distance_loads.values())
 print(held, len({an._shape_key(item) for item in analyser._batches(list(range(len(rows))))}))
 """
 
@@ -196,7 +202,8 @@ def test_the_shapes_a_file_needs_are_loaded_while_it_is_read(tmp_path):
     """``Analyser.anticipate`` (the CLI's ``check``): from the sizes the scenes' JSON gives, before they are
     validated, the stored executables of every shape the batch's first pass will use are loaded in a
     background thread, and ``finish`` then loads and compiles nothing for it (a re-run of the few scenes
-    it leaves unfinished, ``afc_jax._driver``, has shapes of its own: scene 35 of these needs one)."""
+    it leaves unfinished, ``afc_jax._driver``, has shapes of its own: scene 35 of these needs one); the
+    distances' executables are loaded in the background too, once a chunk shows a failing scene."""
     files = [str(ROOT / "examples" / f"{f}.json") for f in ("paper_case1", "paper_case3", "spheres2_four_fingers")]
     lines = tmp_path / "scenes.jsonl"
     from afc_jax import generate as gen
