@@ -106,7 +106,7 @@ def _source_digest() -> str:
 
 
 def _out_recipe(out) -> tuple[dict, list]:
-    """A job's output as (recipe, leaves): a dict of arrays, or a dataclass (an equinox Module) of arrays."""
+    """A job's output as (recipe, leaves): a dict of arrays, or a dataclass of arrays (``afc_jax._pytree``)."""
     if isinstance(out, dict):
         return {"kind": "dict", "keys": list(out)}, list(out.values())
     if dataclasses.is_dataclass(out):

@@ -131,8 +131,9 @@ def quality(
     Q_tau is within a factor P**softness of 1 / max z_tau for P programs). Non-zero gradients where the kind
     fails; Q_tau -> Q as tau, softness -> 0. ``tau`` has the units of Q (1/tau is the price of a unit of
     unmet acceleration): values well below the Q of interest (1e-3 for Q ~ 0.01-0.1) are near exact.
-    Traceable: use inside ``jax.jit``, ``jax.grad`` (``equinox.filter_grad`` for the whole SceneBatch, whose
-    index and mask fields are not differentiable) and ``jax.vmap``. Normals need not be unit vectors.
+    Traceable: use inside ``jax.jit``, ``jax.grad`` (for the whole SceneBatch, whose index and mask fields
+    are not differentiable: :func:`quality_and_grad`, or ``equinox.filter_grad``) and ``jax.vmap``. Normals
+    need not be unit vectors.
     """
     z, ok = _program_values(batch, tau)
     mask = batch.object_mask
