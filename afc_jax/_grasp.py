@@ -7,11 +7,13 @@ contacts give zero rows/columns, so they change no rank and no verdict.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._pytree import pytree, replace
+from ._pytree import pytree
 from ._contacts import cone_edges, model_sizes, point_jacobian
 from ._linalg import inv_sym3
 from ._scene import SceneBatch
@@ -178,7 +180,7 @@ def normalise(scene: SceneBatch, exact: Scales | None = None, *, pow2: bool = Tr
     inertias = jnp.where(
         inside[:, None, None], scene.inertias / (mass * length**2), jnp.eye(k, dtype=scene.inertias.dtype)
     )
-    out = replace(
+    out = dataclasses.replace(
         scene,
         positions=scene.positions / length,
         masses=masses,

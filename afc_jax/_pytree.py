@@ -50,7 +50,3 @@ def pytree(cls: type[T]) -> type[T]:
     jax.tree_util.register_pytree_with_keys(cls, flatten_with_keys, unflatten, flatten)
     return cls
 
-
-def replace(obj: T, **changes: Any) -> T:
-    """A copy of a :func:`pytree` instance with some fields changed (``dataclasses.replace``)."""
-    return dataclasses.replace(obj, **changes)

@@ -29,11 +29,13 @@ LP value are zero almost everywhere and are returned as such).
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from ._pytree import pytree, replace
+from ._pytree import pytree
 from ._afc import lp_programs, unit_factors
 from ._grasp import normalise
 from ._linalg import solve
@@ -79,7 +81,9 @@ def _unit_normals(batch: SceneBatch) -> SceneBatch:
         norm = jnp.linalg.norm(jnp.where(jnp.any(n != 0, axis=-1, keepdims=True), n, 1.0), axis=-1, keepdims=True)
         return n / norm
 
-    return replace(batch, finger_normals=unit(batch.finger_normals), contact_normals=unit(batch.contact_normals))
+    return dataclasses.replace(
+        batch, finger_normals=unit(batch.finger_normals), contact_normals=unit(batch.contact_normals)
+    )
 
 
 @pytree

@@ -223,9 +223,7 @@ class Analyser:
             return
         (dim, h, M, F, C), size, split = shape
         blank = blank_batch(dim, h, size, M, F, C)
-        nd = 2 * model_sizes(dim, h)[0]
-        need = (np.zeros((size, blank.masses.shape[1], nd), bool), np.zeros((size, nd), bool))
-        load = _distance_job.loader(blank, need, careful=False, split_kinds=split)
+        load = _distance_job.loader(blank, _needed_directions([], [], blank), careful=False, split_kinds=split)
         self._distance_loads[shape] = None if load is None else load_in_background([load], "afc-jax-preload-distance")
 
     def anticipate(self, sizes: Sequence[tuple | None]) -> threading.Thread | None:
@@ -274,7 +272,7 @@ class Analyser:
                 out[pos[k]] = row
             if first and self.distances and not all(r["first_kind"] and r["second_kind"] for r in rows):
                 self._anticipate_distances(self._shape_of[part[0]])
-            if self.progress is not None and level is self._levels[0]:
+            if self.progress is not None and first:
                 self.progress(len(part))
         return out
 
