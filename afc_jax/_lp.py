@@ -104,22 +104,24 @@ class LPResult:
         return (self.status == OPTIMAL) | (self.status == INFEASIBLE)
 
 
-def _first(mask):
-    """Index of the first True along axis 0 (0 where there is none, like ``jnp.argmax``): a plain
-    min-reduce, which XLA's CPU backend vectorises (a variadic arg-reduce it does not: 3-5x slower)."""
-    n = mask.shape[0]
-    idx = jnp.min(jnp.where(mask, jnp.arange(n, dtype=jnp.int32)[:, None], n), axis=0)
+def _first(mask, axis: int = 0):
+    """Index of the first True along ``axis`` of an array of any rank (0 where there is none, like
+    ``jnp.argmax``): a plain min-reduce, which XLA's CPU backend vectorises (a variadic arg-reduce it does
+    not: 3-5x slower)."""
+    n = mask.shape[axis]
+    iota = jnp.arange(n, dtype=jnp.int32).reshape([n if a == axis else 1 for a in range(mask.ndim)])
+    idx = jnp.min(jnp.where(mask, iota, n), axis=axis)
     return jnp.where(idx < n, idx, 0)
 
 
-def _argmax0(x):
-    """``jnp.argmax(x, axis=0)`` (the first maximum) for arrays without NaN, as two plain reduces."""
-    return _first(x >= jnp.max(x, axis=0)[None])
+def _argmax0(x, axis: int = 0):
+    """``jnp.argmax(x, axis)`` (the first maximum) for arrays without NaN, as two plain reduces."""
+    return _first(x >= jnp.max(x, axis=axis, keepdims=True), axis)
 
 
-def _argmin0(x):
-    """``jnp.argmin(x, axis=0)`` (the first minimum) for arrays without NaN, as two plain reduces."""
-    return _first(x <= jnp.min(x, axis=0)[None])
+def _argmin0(x, axis: int = 0):
+    """``jnp.argmin(x, axis)`` (the first minimum) for arrays without NaN, as two plain reduces."""
+    return _first(x <= jnp.min(x, axis=axis, keepdims=True), axis)
 
 
 def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res, refine=False):
@@ -304,7 +306,6 @@ def _dual_lanes(
     k0,
     scale,
     lanes,
-    refill_lanes=True,
     stop_at_infeasible=False,
     *,
     max_iter,
@@ -327,10 +328,13 @@ def _dual_lanes(
     entering column (that row of B^-1 is a Farkas certificate). An artificial that leaves is never needed
     again (it is fixed at 0), so the artificial columns are not kept.
 
-    With ``refill_lanes``, a lane whose program is done takes the next program of the queue in the same
-    loop, so no lane waits for the slowest program of a fixed chunk (measured: with chunks of 16, 2.4x
-    more lane-steps than pivots on the 3D mixed file); without it the loop solves the first ``lanes``
-    programs only (a fixed chunk: cheaper per step where tableaux are small). With ``stop_at_infeasible``, a
+    A lane whose program is done takes the next program of the queue in the same loop, so no lane waits
+    for the slowest program of a fixed chunk (measured: with chunks of 16, 2.4x more lane-steps than
+    pivots on the 3D mixed file; small tableaux are solved in fixed chunks instead, ``_dual_chunk``). The
+    step is written for one lane (``pivot``) and vmapped with the lanes as the first axis: each lane's
+    tableau is contiguous, so the rank-1 update runs along its rows and a refill copies whole tableaux
+    (measured 12-30% less time per pivot on the 3D mixed file's programs than with the lanes last, where
+    XLA transposed the gathered pivot row inside the update loop). With ``stop_at_infeasible``, a
     program whose right-hand side ends infeasible is done: its later ones are ``SKIPPED``. Returns, per program and
     right-hand side (P, K): status, value, pivots, and the snapshot the checks need (basic values, or the
     certificate u, and the basis: (P, K, R)).
@@ -343,18 +347,210 @@ def _dual_lanes(
     work = k0 < K
     order = jnp.argsort(~work, stable=True).astype(jnp.int32)  # programs with work first, in order
     nwork = jnp.sum(work).astype(jnp.int32)
+    # every program's starting tableau (P, R + 1, W), built at once: a refill then only gathers its
+    # lanes' ones (measured 11% less time on the 3D mixed file's first-kind programs, 20% on the
+    # second-kind ones, than building them in each refill from G, t and the costs)
+    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype), (P, R, R))
+    top = jnp.concatenate([G / scale[:, :, None], jnp.swapaxes(t / scale[:, None, :], 1, 2), eye], axis=2)
+    bottom = jnp.concatenate([cost, jnp.zeros((P, K + R), dtype)], axis=1)[:, None, :]
+    T_all = jnp.concatenate([top, bottom], axis=1)
+    iota_r = jnp.arange(R, dtype=jnp.int32)
+    row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)
+    iota_k = jnp.arange(K, dtype=jnp.int32)
+
+    def refill(s):
+        """Lanes whose program is done (k = K) hand its answers to the outputs and take the next program
+        of the queue (none left: idle, prog = P)."""
+        T, basis, k, prog, nxt, itk, lane_out, out = s
+        empty = k >= K
+        # the done lanes' answers, (K,) and (K, R) per lane, into the outputs (P, K) and (P, K, R)
+        # (a loop of dynamic updates, not a scatter: XLA's CPU backend compiles a while loop with a
+        # scatter kernel by kernel, and without one into a single kernel where the process asks it to,
+        # ``loops_in_one_kernel``)
+        pp = jnp.where(empty & (prog < P), prog, P)  # lanes without a finished program write nothing
+
+        def put(i, out):
+            row = jnp.minimum(pp[i], P - 1)
+            return tuple(
+                jax.lax.dynamic_update_slice_in_dim(
+                    o,
+                    jnp.where(
+                        pp[i] < P,
+                        x[i],
+                        jax.lax.dynamic_index_in_dim(o, row, 0, False),
+                    )[None],
+                    row,
+                    0,
+                )
+                for o, x in zip(out, lane_out)
+            )
+
+        out = jax.lax.fori_loop(0, L, put, out)
+        qpos = nxt + jnp.cumsum(empty.astype(jnp.int32)) - 1
+        valid = empty & (qpos < nwork)
+        new = jnp.where(valid, order[jnp.clip(qpos, 0, P - 1)], P)
+        take = jnp.minimum(new, P - 1)
+        T = jnp.where(valid[:, None, None], T_all[take], T)  # (L, R + 1, W)
+        basis = jnp.where(valid[:, None], -1, basis)
+        kn = k0[take]
+        k = jnp.where(valid, kn, k)
+        prog = jnp.where(empty, new, prog)
+        itk = jnp.where(empty, 0, itk)
+        nxt = nxt + jnp.sum(empty).astype(jnp.int32)
+        # a new program's zero right-hand sides (before k0) are optimal at 0 with no pivot
+        st0 = jnp.where(iota_k[None, :] < kn[:, None], OPTIMAL, MAX_ITER).astype(jnp.int32)  # (L, K)
+        status, value, its, xs, bs = lane_out
+        lane_out = (
+            jnp.where(valid[:, None], st0, status),
+            jnp.where(valid[:, None], 0.0, value),
+            jnp.where(valid[:, None], 0, its),
+            xs,
+            jnp.where(valid[:, None, None], -1, bs),
+        )
+        return T, basis, k, prog, nxt, itk, lane_out, out
+
+    def pivot(T, basis, k, itk, status, value, its, xs, bs):
+        """One step of one lane: T (R + 1, W), basis (R,), k and itk scalars, status, value, its (K,),
+        xs, bs (K, R). Returns them updated, and whether the lane's right-hand side ended infeasible."""
+        kc = jnp.minimum(k, K - 1)
+        xk = jax.lax.dynamic_index_in_dim(T[:R, N : N + K], kc, 1, False)  # (R,): basic values
+        is_art = basis < 0
+        viol = jnp.where(is_art, jnp.abs(xk), -xk)
+        infeas = viol > tol_feas
+        any_inf = jnp.any(infeas)
+        bland = itk >= bland_after
+        # leaving row: dual steepest edge, the largest violation^2 / ||row r of B^-1||^2 (the weights
+        # recomputed from the tableau's B^-1 each step: measured 13-21% fewer pivots than the largest
+        # violation on 3D programs, 9% less time); with Bland's rule, the smallest variable index
+        # (artificial of row r: N + r)
+        var = jnp.where(is_art, N + iota_r, basis)
+        Binv = T[:R, N + K :]  # (R, R)
+        weight = jnp.sum(Binv * Binv, axis=1)  # > 0: B^-1 is regular
+        r_steep = _argmax0(jnp.where(infeas, viol * viol / weight, -1.0))
+        r_bland = _argmin0(jnp.where(infeas, var, N + R + 1))
+        r = jnp.where(bland, r_bland, r_steep).astype(jnp.int32)
+        prow = jax.lax.dynamic_index_in_dim(T, r, 0, False)  # (W,)
+        a = prow[:N]
+        b = xk[r]
+        sg = jnp.where(b > 0, 1.0, -1.0).astype(dtype)  # > 0 only for an artificial above 0
+        cand = sg * a > tol_piv
+        d = jnp.maximum(T[R, :N], 0.0)
+        ratio = jnp.where(cand, d / jnp.where(cand, sg * a, 1.0), jnp.inf)
+        rmin = jnp.min(ratio)
+        ties = ratio <= rmin + 1e-12 * (1.0 + jnp.abs(rmin))
+        j_dantzig = _argmax0(jnp.where(ties, jnp.abs(a), -1.0))
+        j_bland = _first(ties)
+        j = jnp.where(bland, j_bland, j_dantzig).astype(jnp.int32)
+
+        active = k < K
+        no_col = ~jnp.isfinite(rmin)
+        finish_opt = active & ~any_inf
+        finish_inf = active & any_inf & no_col
+        finish_cap = active & any_inf & ~no_col & (itk >= max_iter)
+        pivoting = active & any_inf & ~no_col & (itk < max_iter)
+
+        colv = jax.lax.dynamic_index_in_dim(T, j, 1, False)  # (R + 1,)
+        piv = jnp.where(pivoting, a[j], 1.0)
+        f = jnp.where(pivoting, colv - (row_idx1 == r).astype(dtype), 0.0)
+        T = T - f[:, None] * (prow / piv)[None, :]
+        basis = jnp.where(pivoting & (iota_r == r), j, basis)
+
+        # the finishing lane records its right-hand side's answer; optimal: the basic values,
+        # infeasible: the certificate u = sign * (row r of B^-1) (selected, not scattered: see refill)
+        fin = finish_opt | finish_inf | finish_cap
+        here = (iota_k == kc) & fin  # (K,)
+        code = jnp.where(finish_opt, OPTIMAL, jnp.where(finish_inf, INFEASIBLE, MAX_ITER))
+        status = jnp.where(here, code, status)
+        value = jnp.where(here, -T[R, N + kc], value)
+        its = jnp.where(here, itk, its)
+        snap = jnp.where(finish_inf, sg * prow[N + K :], xk)  # (R,)
+        xs = jnp.where(here[:, None], snap[None, :], xs)
+        bs = jnp.where(here[:, None], basis[None, :], bs)
+        itk = jnp.where(fin, 0, itk + pivoting.astype(jnp.int32))
+        k = k + fin.astype(jnp.int32)
+        if stop_at_infeasible:  # the program's later right-hand sides are not solved
+            status = jnp.where((iota_k > kc) & finish_inf, SKIPPED, status)
+            k = jnp.where(finish_inf, K, k)
+        return T, basis, k, itk, status, value, its, xs, bs
+
+    pivots = jax.vmap(pivot)  # the lanes first
+
+    def cond(s):
+        return (s[0] < cap) & jnp.any(s[3] < K)
+
+    def step(s):
+        n, T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out = s
+        T, basis, k, itk, status, value, its, xs, bs = pivots(T, basis, k, itk, status, value, its, xs, bs)
+        s = (T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out)
+        # refilled when a quarter of the lanes are done (a refill costs a few pivots: measured 1.2-1.4x
+        # faster than refilling each lane at once), or any once the queue is empty
+        done = jnp.sum((k >= K) & (prog < P))
+        go = (done >= max(1, L // 4)) | ((done > 0) & (nxt >= nwork))
+        return (n + 1,) + jax.lax.cond(go, refill, lambda s: s, s)
+
+    # every right-hand side ends within max_iter + 1 steps of its lane; the cap is only a backstop
+    cap = int(min(2**31 - 1, P * K * (max_iter + 1) + L))
+    out0 = (
+        jnp.where(iota_k[None, :] < k0[:, None], OPTIMAL, MAX_ITER).astype(jnp.int32),
+        jnp.zeros((P, K), dtype),
+        jnp.zeros((P, K), jnp.int32),
+        jnp.zeros((P, K, R), dtype),
+        jnp.full((P, K, R), -1, jnp.int32),
+    )
+    at = lambda shape: (L,) + shape  # noqa: E731  (a loop array's shape)
+    lane0 = (
+        jnp.full(at((K,)), MAX_ITER, jnp.int32),
+        jnp.zeros(at((K,)), dtype),
+        jnp.zeros(at((K,)), jnp.int32),
+        jnp.zeros(at((K, R)), dtype),
+        jnp.full(at((K, R)), -1, jnp.int32),
+    )
+    s0 = (
+        jnp.zeros(at((R + 1, W)), dtype),
+        jnp.full(at((R,)), -1, jnp.int32),
+        jnp.full((L,), K, jnp.int32),
+        jnp.full((L,), P, jnp.int32),
+        jnp.int32(0),
+        jnp.zeros((L,), jnp.int32),
+        lane0,
+        out0,
+    )
+    s = jax.lax.while_loop(cond, step, (jnp.int32(0),) + refill(s0))
+    return refill(s[1:])[-1]  # the answers of lanes still holding theirs
+
+
+def _dual_chunk(
+    G,
+    t,
+    cost,
+    k0,
+    scale,
+    stop_at_infeasible=False,
+    *,
+    max_iter,
+    bland_after,
+    tol_piv,
+    tol_feas,
+    tol_res,
+    tol_cost,
+):
+    """The dual simplex loop of :func:`_dual_lanes` for one fixed chunk: its P programs, one lane each, and
+    no refill (cheaper per step where tableaux are small: the 2D scenes' programs). The lanes are the last
+    (contiguous) axis of the loop's arrays, so each step's element-wise work is vectorised across them:
+    with the lanes first (as in ``_dual_lanes``) three discs' programs took 4-25% longer. The answers of
+    the finishing lanes are scattered into place (a select over all K right-hand sides cost as much as
+    the pivot; the loop stays kernel by kernel: as one kernel, six discs' sweep ran 2x slower)."""
+    P, R, N = G.shape
+    K = t.shape[1]
+    L = P
+    W = N + K + R
+    dtype = G.dtype
+    work = k0 < K
+    order = jnp.argsort(~work, stable=True).astype(jnp.int32)  # programs with work first, in order
+    nwork = jnp.sum(work).astype(jnp.int32)
     iota_r = jnp.arange(R, dtype=jnp.int32)[:, None]
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
-    if refill_lanes:
-        # every program's starting tableau (P, R + 1, W), built at once: a refill then only gathers its
-        # lanes' ones (measured 11% less time on the 3D mixed file's first-kind programs, 20% on the
-        # second-kind ones, than building them in each refill from G, t and the costs)
-        eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype), (P, R, R))
-        top = jnp.concatenate([G / scale[:, :, None], jnp.swapaxes(t / scale[:, None, :], 1, 2), eye], axis=2)
-        bottom = jnp.concatenate([cost, jnp.zeros((P, K + R), dtype)], axis=1)[:, None, :]
-        T_all = jnp.concatenate([top, bottom], axis=1)
-    else:  # a fixed chunk is filled once: built there
-        eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, L))
+    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, L))
     lane = jnp.arange(L)
     iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
 
@@ -383,14 +579,11 @@ def _dual_lanes(
         valid = empty & (qpos < nwork)
         new = jnp.where(valid, order[jnp.clip(qpos, 0, P - 1)], P)
         take = jnp.minimum(new, P - 1)
-        if refill_lanes:
-            Tn = jnp.transpose(T_all[take], (1, 2, 0))  # (R + 1, W, L)
-        else:
-            sc = scale[take]  # (L, R)
-            Gn = jnp.transpose(G[take] / sc[:, :, None], (1, 2, 0))  # (R, N, L)
-            tn = jnp.transpose(t[take] / sc[:, None, :], (2, 1, 0))  # (R, K, L)
-            costs = jnp.concatenate([cost[take].T[None], jnp.zeros((1, K + R, L), dtype)], axis=1)
-            Tn = jnp.concatenate([jnp.concatenate([Gn, tn, eye], axis=1), costs], axis=0)  # (R + 1, W, L)
+        sc = scale[take]  # (L, R)
+        Gn = jnp.transpose(G[take] / sc[:, :, None], (1, 2, 0))  # (R, N, L)
+        tn = jnp.transpose(t[take] / sc[:, None, :], (2, 1, 0))  # (R, K, L)
+        costs = jnp.concatenate([cost[take].T[None], jnp.zeros((1, K + R, L), dtype)], axis=1)
+        Tn = jnp.concatenate([jnp.concatenate([Gn, tn, eye], axis=1), costs], axis=0)  # (R + 1, W, L)
         T = jnp.where(valid[None, None, :], Tn, T)
         basis = jnp.where(valid[None, :], -1, basis)
         kn = k0[take]
@@ -467,26 +660,15 @@ def _dual_lanes(
         value = jnp.where(here, -T[R, N + kc, lane][None, :], value)
         its = jnp.where(here, itk[None, :], its)
         snap = jnp.where(finish_inf[None, :], sg[None, :] * prow[N + K :], xk)  # (R, L)
-        if refill_lanes:
-            xs = jnp.where(here[:, :, None], snap.T[None], xs)
-            bs = jnp.where(here[:, :, None], basis.T[None], bs)
-        else:  # scattered: a fixed-chunk loop stays kernel by kernel (as one kernel, six discs' sweep ran 2x slower)
-            kk = jnp.where(fin, kc, K)  # out of range: dropped
-            xs = xs.at[kk, lane].set(snap.T, mode="drop")
-            bs = bs.at[kk, lane].set(basis.T, mode="drop")
+        kk = jnp.where(fin, kc, K)  # out of range: dropped
+        xs = xs.at[kk, lane].set(snap.T, mode="drop")
+        bs = bs.at[kk, lane].set(basis.T, mode="drop")
         itk = jnp.where(fin, 0, itk + pivoting.astype(jnp.int32))
         k = k + fin.astype(jnp.int32)
         if stop_at_infeasible:  # the program's later right-hand sides are not solved
             status = jnp.where((iota_k > kc[None, :]) & finish_inf[None, :], SKIPPED, status)
             k = jnp.where(finish_inf, K, k)
-        s = (T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out)
-        if not refill_lanes:
-            return (n + 1,) + s
-        # refilled when a quarter of the lanes are done (a refill costs a few pivots: measured 1.2-1.4x
-        # faster than refilling each lane at once), or any once the queue is empty
-        done = jnp.sum((k >= K) & (prog < P))
-        go = (done >= max(1, L // 4)) | ((done > 0) & (nxt >= nwork))
-        return (n + 1,) + jax.lax.cond(go, refill, lambda s: s, s)
+        return n + 1, T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out
 
     # every right-hand side ends within max_iter + 1 steps of its lane; the cap is only a backstop
     cap = int(min(2**31 - 1, P * K * (max_iter + 1) + L))
@@ -611,10 +793,10 @@ def simplex_directions(
 
     if fixed:
         parts = (chunked(G), chunked(tq), chunked(cp), chunked(k0, K), chunked(scale, 1.0))
-        out = jax.lax.map(lambda x: _dual_lanes(*x, lanes, False, stop_at_infeasible, **kw), parts)
+        out = jax.lax.map(lambda x: _dual_chunk(*x, stop_at_infeasible, **kw), parts)
         status, value, its, xs, bs = (o.reshape((nchunk * lanes,) + o.shape[2:])[:P] for o in out)
     else:
-        status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, scale, lanes, True, stop_at_infeasible, **kw)
+        status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, scale, lanes, stop_at_infeasible, **kw)
     # the checks, in chunks of ``lanes`` programs (larger chunks measured no faster)
     parts = (chunked(G), chunked(tq), chunked(scale, 1.0)) + tuple(map(chunked, (status, value, xs, bs)))
     status, value = jax.lax.map(lambda xs: _dual_check(*xs, **kw), parts)

@@ -499,6 +499,27 @@ def _one_kernel_loops(environ) -> None:
         environ["XLA_FLAGS"] = " ".join(filter(None, [flags, ONE_KERNEL_FLAG]))
 
 
+def _keep_freed_memory() -> None:
+    """Let this process's allocator keep the memory XLA frees for the next call's buffers (glibc only):
+    by default each buffer above a few MB is a fresh mapping, returned to the system when freed, so
+    every call of a compiled program faults its pages in and the kernel zeroes them again. Measured on
+    the 3D mixed file's ``check``: minor page faults 143,000-167,000 against 98,000-107,000 and system
+    time 0.75-0.85 s against 0.45-0.59 s (five alternated runs each)."""
+    import ctypes
+    import platform
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return
+    M_TRIM_THRESHOLD, M_TOP_PAD, M_MMAP_THRESHOLD = -1, -2, -3  # glibc's malloc.h
+    libc.mallopt(M_MMAP_THRESHOLD, 32 << 20)  # buffers up to 32 MB from the heap (glibc's largest value)
+    libc.mallopt(M_TRIM_THRESHOLD, 256 << 20)  # freed memory kept up to 256 MB
+    libc.mallopt(M_TOP_PAD, 64 << 20)  # and the heap grown 64 MB at a time
+
+
 def run() -> None:
     """The ``afc-jax`` console script: :func:`main`, then a quick exit. Once every output is written and
     flushed (files are closed by the commands, worker threads joined, Dask clients closed) and the exit
@@ -511,6 +532,7 @@ def run() -> None:
     import os
 
     _one_kernel_loops(os.environ)
+    _keep_freed_memory()
     rc = main()
     try:
         sys.stdout.flush()

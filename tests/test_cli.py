@@ -126,3 +126,31 @@ def test_console_script_runs():
     assert p.returncode == 0, p.stderr
     rec = json.loads(p.stdout)
     assert rec["first_kind"]["holds"] is True and rec["second_kind"]["holds"] is False
+
+
+def test_the_console_script_keeps_freed_memory_for_the_next_buffers():
+    """``afc-jax`` (``cli._keep_freed_memory``) has glibc's allocator serve buffers of up to 32 MB from the
+    heap and keep what is freed, so a compiled program's next call does not fault its pages in again; a
+    16 MB array is then not a mapping of its own, as it is by default (the control: the same process
+    before the call). Importing afc_jax or calling ``main`` changes nothing of the allocator."""
+    import platform
+
+    import pytest
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        pytest.skip("glibc only")
+    code = (
+        "import numpy as np, afc_jax.cli as cli\n"
+        "def mappings():\n"
+        "    out = 0\n"
+        "    for line in open('/proc/self/maps'):\n"
+        "        lo, hi = (int(x, 16) for x in line.split()[0].split('-'))\n"
+        "        out += hi - lo >= 16 << 20 and len(line.split()) < 6\n"  # anonymous, not the heap
+        "    return out\n"
+        "n0 = mappings(); a = np.ones(2**21); n1 = mappings(); del a\n"
+        "cli._keep_freed_memory()\n"
+        "b = np.ones(2**21); n2 = mappings()\n"
+        "print(n1 - n0, n2 - n0)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["1", "0"], out.stdout + out.stderr
