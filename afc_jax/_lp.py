@@ -299,6 +299,19 @@ def _row_scale(G, t):
     return jnp.where(scale > 0, scale, 1.0)
 
 
+def _dual_outcome(active, any_inf, rmin, itk, max_iter):
+    """What a dual simplex step does with each active lane: its right-hand side is optimal (no basic
+    variable violates its bounds), infeasible (a violating row without an admissible entering column:
+    ``rmin`` infinite), stopped at the pivot cap, or it pivots. Element-wise, any shape."""
+    no_col = ~jnp.isfinite(rmin)
+    return (
+        active & ~any_inf,
+        active & any_inf & no_col,
+        active & any_inf & ~no_col & (itk >= max_iter),
+        active & any_inf & ~no_col & (itk < max_iter),
+    )
+
+
 def _dual_lanes(
     G,
     t,
@@ -442,12 +455,7 @@ def _dual_lanes(
         j_bland = _first(ties)
         j = jnp.where(bland, j_bland, j_dantzig).astype(jnp.int32)
 
-        active = k < K
-        no_col = ~jnp.isfinite(rmin)
-        finish_opt = active & ~any_inf
-        finish_inf = active & any_inf & no_col
-        finish_cap = active & any_inf & ~no_col & (itk >= max_iter)
-        pivoting = active & any_inf & ~no_col & (itk < max_iter)
+        finish_opt, finish_inf, finish_cap, pivoting = _dual_outcome(k < K, any_inf, rmin, itk, max_iter)
 
         colv = jax.lax.dynamic_index_in_dim(T, j, 1, False)  # (R + 1,)
         piv = jnp.where(pivoting, a[j], 1.0)
@@ -520,94 +528,33 @@ def _dual_lanes(
 
 
 def _dual_chunk(
-    G,
-    t,
-    cost,
-    k0,
-    scale,
-    stop_at_infeasible=False,
-    *,
-    max_iter,
-    bland_after,
-    tol_piv,
-    tol_feas,
-    tol_res,
-    tol_cost,
+    G, t, cost, k0, scale, stop_at_infeasible=False, *, max_iter, bland_after, tol_piv, tol_feas, tol_res, tol_cost
 ):
-    """The dual simplex loop of :func:`_dual_lanes` for one fixed chunk: its P programs, one lane each, and
-    no refill (cheaper per step where tableaux are small: the 2D scenes' programs). The lanes are the last
+    """The dual simplex loop of :func:`_dual_lanes` for one fixed chunk: its P programs, program p in lane p,
+    and no refill (cheaper per step where tableaux are small: the 2D scenes' programs); a program with
+    nothing to solve (``k0 = K``) is done from the start. The lanes are the last
     (contiguous) axis of the loop's arrays, so each step's element-wise work is vectorised across them:
     with the lanes first (as in ``_dual_lanes``) three discs' programs took 4-25% longer. The answers of
     the finishing lanes are scattered into place (a select over all K right-hand sides cost as much as
     the pivot; the loop stays kernel by kernel: as one kernel, six discs' sweep ran 2x slower)."""
     P, R, N = G.shape
     K = t.shape[1]
-    L = P
-    W = N + K + R
     dtype = G.dtype
-    work = k0 < K
-    order = jnp.argsort(~work, stable=True).astype(jnp.int32)  # programs with work first, in order
-    nwork = jnp.sum(work).astype(jnp.int32)
     iota_r = jnp.arange(R, dtype=jnp.int32)[:, None]
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
-    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, L))
-    lane = jnp.arange(L)
+    lane = jnp.arange(P)
     iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
-
-    def refill(s):
-        """Lanes whose program is done (k = K) hand its answers to the outputs and take the next program
-        of the queue (none left: idle, prog = P)."""
-        T, basis, k, prog, nxt, itk, lane_out, out = s
-        empty = k >= K
-        # the done lanes' answers, (K, L) and (K, L, R), into the outputs (P, K) and (P, K, R)
-        # (a loop of dynamic updates, not a scatter: XLA's CPU backend compiles a while loop with a
-        # scatter kernel by kernel, and without one into a single kernel where the process asks it to,
-        # ``loops_in_one_kernel``)
-        pp = jnp.where(empty & (prog < P), prog, P)  # lanes without a finished program write nothing
-
-        def put(i, out):
-            row = jnp.minimum(pp[i], P - 1)
-            return tuple(
-                jax.lax.dynamic_update_slice_in_dim(
-                    o, jnp.where(pp[i] < P, x[:, i], jax.lax.dynamic_index_in_dim(o, row, 0, False))[None], row, 0
-                )
-                for o, x in zip(out, lane_out)
-            )
-
-        out = jax.lax.fori_loop(0, L, put, out)
-        qpos = nxt + jnp.cumsum(empty.astype(jnp.int32)) - 1
-        valid = empty & (qpos < nwork)
-        new = jnp.where(valid, order[jnp.clip(qpos, 0, P - 1)], P)
-        take = jnp.minimum(new, P - 1)
-        sc = scale[take]  # (L, R)
-        Gn = jnp.transpose(G[take] / sc[:, :, None], (1, 2, 0))  # (R, N, L)
-        tn = jnp.transpose(t[take] / sc[:, None, :], (2, 1, 0))  # (R, K, L)
-        costs = jnp.concatenate([cost[take].T[None], jnp.zeros((1, K + R, L), dtype)], axis=1)
-        Tn = jnp.concatenate([jnp.concatenate([Gn, tn, eye], axis=1), costs], axis=0)  # (R + 1, W, L)
-        T = jnp.where(valid[None, None, :], Tn, T)
-        basis = jnp.where(valid[None, :], -1, basis)
-        kn = k0[take]
-        k = jnp.where(valid, kn, k)
-        prog = jnp.where(empty, new, prog)
-        itk = jnp.where(empty, 0, itk)
-        nxt = nxt + jnp.sum(empty).astype(jnp.int32)
-        # a new program's zero right-hand sides (before k0) are optimal at 0 with no pivot
-        st0 = jnp.where(iota_k < kn[None, :], OPTIMAL, MAX_ITER).astype(jnp.int32)
-        status, value, its, xs, bs = lane_out
-        lane_out = (
-            jnp.where(valid[None, :], st0, status),
-            jnp.where(valid[None, :], 0.0, value),
-            jnp.where(valid[None, :], 0, its),
-            xs,
-            jnp.where(valid[None, :, None], -1, bs),
-        )
-        return T, basis, k, prog, nxt, itk, lane_out, out
+    Gs = jnp.transpose(G / scale[:, :, None], (1, 2, 0))  # (R, N, P)
+    ts = jnp.transpose(t / scale[:, None, :], (2, 1, 0))  # (R, K, P)
+    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, P))
+    costs = jnp.concatenate([cost.T[None], jnp.zeros((1, K + R, P), dtype)], axis=1)
+    T0 = jnp.concatenate([jnp.concatenate([Gs, ts, eye], axis=1), costs], axis=0)  # (R + 1, W, P)
 
     def cond(s):
         return (s[0] < cap) & jnp.any(s[3] < K)
 
     def step(s):
-        n, T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out = s
+        n, T, basis, k, itk, (status, value, its, xs, bs) = s
         kc = jnp.minimum(k, K - 1)
         xk = jnp.take_along_axis(T[:R, N : N + K, :], kc[None, None, :], axis=1)[:, 0, :]  # (R, L): basic values
         is_art = basis < 0
@@ -638,12 +585,7 @@ def _dual_chunk(
         j_bland = _first(ties)
         j = jnp.where(bland, j_bland, j_dantzig).astype(jnp.int32)
 
-        active = k < K
-        no_col = ~jnp.isfinite(rmin)
-        finish_opt = active & ~any_inf
-        finish_inf = active & any_inf & no_col
-        finish_cap = active & any_inf & ~no_col & (itk >= max_iter)
-        pivoting = active & any_inf & ~no_col & (itk < max_iter)
+        finish_opt, finish_inf, finish_cap, pivoting = _dual_outcome(k < K, any_inf, rmin, itk, max_iter)
 
         colv = jnp.take_along_axis(T, j[None, None, :], axis=1)[:, 0, :]  # (R+1, L)
         piv = jnp.where(pivoting, jnp.take_along_axis(a, j[None, :], axis=0)[0], 1.0)
@@ -652,7 +594,7 @@ def _dual_chunk(
         basis = jnp.where(pivoting[None, :] & (iota_r == r[None, :]), j[None, :], basis)
 
         # the finishing lanes record their right-hand side's answer; optimal: the basic values,
-        # infeasible: the certificate u = sign * (row r of B^-1) (selected, not scattered: see refill)
+        # infeasible: the certificate u = sign * (row r of B^-1) (scattered into place)
         fin = finish_opt | finish_inf | finish_cap
         here = (iota_k == kc[None, :]) & fin[None, :]  # (K, L)
         code = jnp.where(finish_opt, OPTIMAL, jnp.where(finish_inf, INFEASIBLE, MAX_ITER))
@@ -668,36 +610,21 @@ def _dual_chunk(
         if stop_at_infeasible:  # the program's later right-hand sides are not solved
             status = jnp.where((iota_k > kc[None, :]) & finish_inf[None, :], SKIPPED, status)
             k = jnp.where(finish_inf, K, k)
-        return n + 1, T, basis, k, prog, nxt, itk, (status, value, its, xs, bs), out
+        return n + 1, T, basis, k, itk, (status, value, its, xs, bs)
 
     # every right-hand side ends within max_iter + 1 steps of its lane; the cap is only a backstop
-    cap = int(min(2**31 - 1, P * K * (max_iter + 1) + L))
-    out0 = (
-        jnp.where(iota_k.T < k0[:, None], OPTIMAL, MAX_ITER).astype(jnp.int32),
-        jnp.zeros((P, K), dtype),
-        jnp.zeros((P, K), jnp.int32),
-        jnp.zeros((P, K, R), dtype),
-        jnp.full((P, K, R), -1, jnp.int32),
+    cap = int(min(2**31 - 1, K * (max_iter + 1) + 1))
+    # a program's zero right-hand sides (before k0) are optimal at 0 with no pivot
+    answers0 = (
+        jnp.where(iota_k < k0[None, :], OPTIMAL, MAX_ITER).astype(jnp.int32),
+        jnp.zeros((K, P), dtype),
+        jnp.zeros((K, P), jnp.int32),
+        jnp.zeros((K, P, R), dtype),
+        jnp.full((K, P, R), -1, jnp.int32),
     )
-    lane0 = (
-        jnp.full((K, L), MAX_ITER, jnp.int32),
-        jnp.zeros((K, L), dtype),
-        jnp.zeros((K, L), jnp.int32),
-        jnp.zeros((K, L, R), dtype),
-        jnp.full((K, L, R), -1, jnp.int32),
-    )
-    s0 = (
-        jnp.zeros((R + 1, W, L), dtype),
-        jnp.full((R, L), -1, jnp.int32),
-        jnp.full((L,), K, jnp.int32),
-        jnp.full((L,), P, jnp.int32),
-        jnp.int32(0),
-        jnp.zeros((L,), jnp.int32),
-        lane0,
-        out0,
-    )
-    s = jax.lax.while_loop(cond, step, (jnp.int32(0),) + refill(s0))
-    return refill(s[1:])[-1]  # the answers of lanes still holding theirs
+    s0 = (jnp.int32(0), T0, jnp.full((R, P), -1, jnp.int32), k0, jnp.zeros((P,), jnp.int32), answers0)
+    status, value, its, xs, bs = jax.lax.while_loop(cond, step, s0)[-1]
+    return status.T, value.T, its.T, jnp.swapaxes(xs, 0, 1), jnp.swapaxes(bs, 0, 1)
 
 
 def _dual_check(G, t, scale, status, value, xs, bs, *, tol_res, tol_feas, **_):
