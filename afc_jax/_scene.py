@@ -493,7 +493,11 @@ def coarse_key(key: tuple) -> tuple:
     return (dim, h, _pow2(M, 1), _pow2(F, 4), _pow2(C, 2))
 
 
-SECONDS_PER_WORK = 8e-10  # measured: one 3D program of 24 rows x 152 columns took 76 us on one core
+SECONDS_PER_WORK = 4e-10
+"""Seconds per unit of ``_pivot_work`` on one core, measured 2026-12-22 (2-core AMD VM) solving every
+direction of the 3D mixed file's programs (2,555 scenes, three shapes): 3.6e-10 with the loops as one
+kernel (the CLI), 4.6e-10 kernel by kernel (2.4e-10 and 3.4e-10 where programs stop at their first
+infeasible direction); 8e-10 before the dual engine's lanes-first loop."""
 COMPILE_SECONDS = 1.0  # about what a new padded shape costs (compiled, or read from the persistent cache)
 
 
