@@ -104,24 +104,24 @@ class LPResult:
         return (self.status == OPTIMAL) | (self.status == INFEASIBLE)
 
 
-def _first(mask, axis: int = 0):
-    """Index of the first True along ``axis`` of an array of any rank (0 where there is none, like
+def _first(mask):
+    """Index of the first True along axis 0 of an array of any rank (0 where there is none, like
     ``jnp.argmax``): a plain min-reduce, which XLA's CPU backend vectorises (a variadic arg-reduce it does
     not: 3-5x slower)."""
-    n = mask.shape[axis]
-    iota = jnp.arange(n, dtype=jnp.int32).reshape([n if a == axis else 1 for a in range(mask.ndim)])
-    idx = jnp.min(jnp.where(mask, iota, n), axis=axis)
+    n = mask.shape[0]
+    iota = jnp.arange(n, dtype=jnp.int32).reshape((n,) + (1,) * (mask.ndim - 1))
+    idx = jnp.min(jnp.where(mask, iota, n), axis=0)
     return jnp.where(idx < n, idx, 0)
 
 
-def _argmax0(x, axis: int = 0):
-    """``jnp.argmax(x, axis)`` (the first maximum) for arrays without NaN, as two plain reduces."""
-    return _first(x >= jnp.max(x, axis=axis, keepdims=True), axis)
+def _argmax0(x):
+    """``jnp.argmax(x, axis=0)`` (the first maximum) for arrays without NaN, as two plain reduces."""
+    return _first(x >= jnp.max(x, axis=0)[None])
 
 
-def _argmin0(x, axis: int = 0):
-    """``jnp.argmin(x, axis)`` (the first minimum) for arrays without NaN, as two plain reduces."""
-    return _first(x <= jnp.min(x, axis=axis, keepdims=True), axis)
+def _argmin0(x):
+    """``jnp.argmin(x, axis=0)`` (the first minimum) for arrays without NaN, as two plain reduces."""
+    return _first(x <= jnp.min(x, axis=0)[None])
 
 
 def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, tol_feas, tol_res, refine=False):
@@ -386,14 +386,7 @@ def _dual_lanes(
             row = jnp.minimum(pp[i], P - 1)
             return tuple(
                 jax.lax.dynamic_update_slice_in_dim(
-                    o,
-                    jnp.where(
-                        pp[i] < P,
-                        x[i],
-                        jax.lax.dynamic_index_in_dim(o, row, 0, False),
-                    )[None],
-                    row,
-                    0,
+                    o, jnp.where(pp[i] < P, x[i], jax.lax.dynamic_index_in_dim(o, row, 0, False))[None], row, 0
                 )
                 for o, x in zip(out, lane_out)
             )
@@ -424,7 +417,7 @@ def _dual_lanes(
 
     def pivot(T, basis, k, itk, status, value, its, xs, bs):
         """One step of one lane: T (R + 1, W), basis (R,), k and itk scalars, status, value, its (K,),
-        xs, bs (K, R). Returns them updated, and whether the lane's right-hand side ended infeasible."""
+        xs, bs (K, R). Returns them updated."""
         kc = jnp.minimum(k, K - 1)
         xk = jax.lax.dynamic_index_in_dim(T[:R, N : N + K], kc, 1, False)  # (R,): basic values
         is_art = basis < 0
@@ -505,17 +498,16 @@ def _dual_lanes(
         jnp.zeros((P, K, R), dtype),
         jnp.full((P, K, R), -1, jnp.int32),
     )
-    at = lambda shape: (L,) + shape  # noqa: E731  (a loop array's shape)
     lane0 = (
-        jnp.full(at((K,)), MAX_ITER, jnp.int32),
-        jnp.zeros(at((K,)), dtype),
-        jnp.zeros(at((K,)), jnp.int32),
-        jnp.zeros(at((K, R)), dtype),
-        jnp.full(at((K, R)), -1, jnp.int32),
+        jnp.full((L, K), MAX_ITER, jnp.int32),
+        jnp.zeros((L, K), dtype),
+        jnp.zeros((L, K), jnp.int32),
+        jnp.zeros((L, K, R), dtype),
+        jnp.full((L, K, R), -1, jnp.int32),
     )
     s0 = (
-        jnp.zeros(at((R + 1, W)), dtype),
-        jnp.full(at((R,)), -1, jnp.int32),
+        jnp.zeros((L, R + 1, W), dtype),
+        jnp.full((L, R), -1, jnp.int32),
         jnp.full((L,), K, jnp.int32),
         jnp.full((L,), P, jnp.int32),
         jnp.int32(0),
