@@ -363,10 +363,13 @@ def _dual_lanes(
     # every program's starting tableau (P, R + 1, W), built at once: a refill then only gathers its
     # lanes' ones (measured 11% less time on the 3D mixed file's first-kind programs, 20% on the
     # second-kind ones, than building them in each refill from G, t and the costs)
-    eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype), (P, R, R))
-    top = jnp.concatenate([G / scale[:, :, None], jnp.swapaxes(t / scale[:, None, :], 1, 2), eye], axis=2)
-    bottom = jnp.concatenate([cost, jnp.zeros((P, K + R), dtype)], axis=1)[:, None, :]
-    T_all = jnp.concatenate([top, bottom], axis=1)
+    # (written block by block into one buffer: concatenating the blocks, then the cost row, copied the
+    # tableaux twice more, a tenth of the first-kind programs' time in 3D)
+    T_all = jnp.zeros((P, R + 1, W), dtype)
+    T_all = T_all.at[:, :R, :N].set(G / scale[:, :, None])
+    T_all = T_all.at[:, :R, N : N + K].set(jnp.swapaxes(t / scale[:, None, :], 1, 2))
+    T_all = T_all.at[:, :R, N + K :].set(jnp.broadcast_to(jnp.eye(R, dtype=dtype), (P, R, R)))
+    T_all = T_all.at[:, R, :N].set(cost)
     iota_r = jnp.arange(R, dtype=jnp.int32)
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)
     iota_k = jnp.arange(K, dtype=jnp.int32)
@@ -646,6 +649,27 @@ def _dual_check(G, t, scale, status, value, xs, bs, *, tol_res, tol_feas, **_):
     return status, jnp.where(status == OPTIMAL, value, jnp.inf)
 
 
+def _in_chunks(f, arrays, size):
+    """``f`` applied to consecutive chunks of ``size`` items of ``arrays`` (each (P, ...)), one
+    chunk after another in a loop; returns its outputs (P, ...). The chunks are read and written in place
+    (the last one starts at P - size, overlapping the one before, whose items it computes again alike):
+    padding the arrays to whole chunks copied them (a tenth of the checks' time on 3D programs)."""
+    P = arrays[0].shape[0]
+    size = max(1, min(size, P))
+    n = -(-P // size)
+    shapes = jax.eval_shape(f, *(jax.ShapeDtypeStruct((size,) + x.shape[1:], x.dtype) for x in arrays))
+    out0 = tuple(jnp.zeros((P,) + o.shape[1:], o.dtype) for o in shapes)
+    if P == 0:
+        return out0
+
+    def body(i, out):
+        start = jnp.minimum(i * size, P - size)
+        ys = f(*(jax.lax.dynamic_slice_in_dim(x, start, size, 0) for x in arrays))
+        return tuple(jax.lax.dynamic_update_slice_in_dim(o, y, start, 0) for o, y in zip(out, ys))
+
+    return jax.lax.fori_loop(0, n, body, out0)
+
+
 def simplex_directions(
     G,
     t,
@@ -717,9 +741,7 @@ def simplex_directions(
     else:
         status, value, its, xs, bs = _dual_lanes(G, tq, cp, k0, scale, lanes, stop_at_infeasible, **kw)
     # the checks, in chunks of ``lanes`` programs (larger chunks measured no faster)
-    parts = (chunked(G), chunked(tq), chunked(scale, 1.0)) + tuple(map(chunked, (status, value, xs, bs)))
-    status, value = jax.lax.map(lambda xs: _dual_check(*xs, **kw), parts)
-    status, value = (x.reshape(nchunk * lanes, K)[:P] for x in (status, value))
+    status, value = _in_chunks(lambda *xs: _dual_check(*xs, **kw), (G, tq, scale, status, value, xs, bs), lanes)
     back = jnp.argsort(perm, axis=1)  # to the caller's order of right-hand sides
     status, value, its = (jnp.take_along_axis(x, back, axis=1) for x in (status, value, its))
     if not spare:

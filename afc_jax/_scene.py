@@ -417,29 +417,38 @@ def pack(
     for s in scenes:
         if s.dim != dim or s.edges_per_contact != h:
             raise ValueError("pack: all scenes of a batch must share dim and friction_edges; use group()")
-    M = M if M is not None else max(s.m for s in scenes)
-    F = F if F is not None else max(s.n for s in scenes)
-    C = C if C is not None else max(s.r for s in scenes)
+    sizes = {
+        "m": np.fromiter((len(s.positions) for s in scenes), np.int64, len(scenes)),
+        "n": np.fromiter((len(s.finger_points) for s in scenes), np.int64, len(scenes)),
+        "r": np.fromiter((len(s.contact_points) for s in scenes), np.int64, len(scenes)),
+    }
+    M = M if M is not None else int(sizes["m"].max())
+    F = F if F is not None else int(sizes["n"].max())
+    C = C if C is not None else int(sizes["r"].max())
     if F + C == 0:
         F = 1  # one masked finger slot: the LPs need at least one column (no contact: no AFC)
+    over = (sizes["m"] > M) | (sizes["n"] > F) | (sizes["r"] > C)
+    if over.any():
+        b = int(np.argmax(over))
+        s = scenes[b]
+        raise ValueError(f"pack: scene {b} has (m, n, r) = {(s.m, s.n, s.r)}, larger than the padding {(M, F, C)}")
     a = _blank(len(scenes), dim, M, F, C)
-    for b, s in enumerate(scenes):
-        if s.m > M or s.n > F or s.r > C:
-            raise ValueError(f"pack: scene {b} has (m, n, r) = {(s.m, s.n, s.r)}, larger than the padding {(M, F, C)}")
-        a["positions"][b, : s.m] = s.positions
-        a["masses"][b, : s.m] = s.masses
-        a["inertias"][b, : s.m] = s.inertias
-        a["object_mask"][b, : s.m] = True
-        a["finger_objects"][b, : s.n] = s.finger_objects
-        a["finger_points"][b, : s.n] = s.finger_points
-        a["finger_normals"][b, : s.n] = s.finger_normals
-        a["finger_mu"][b, : s.n] = s.finger_mu
-        a["finger_mask"][b, : s.n] = True
-        a["contact_objects"][b, : s.r] = s.contact_objects
-        a["contact_points"][b, : s.r] = s.contact_points
-        a["contact_normals"][b, : s.r] = s.contact_normals
-        a["contact_mu"][b, : s.r] = s.contact_mu
-        a["contact_mask"][b, : s.r] = True
+    # each field of all scenes at once: its rows concatenated, scattered to (scene, slot) (a slice
+    # assignment per scene and field took 3.1 ms for 206 3D scenes)
+    for count, mask, fields in (
+        ("m", "object_mask", ("positions", "masses", "inertias")),
+        ("n", "finger_mask", ("finger_objects", "finger_points", "finger_normals", "finger_mu")),
+        ("r", "contact_mask", ("contact_objects", "contact_points", "contact_normals", "contact_mu")),
+    ):
+        counts = sizes[count]
+        total = int(counts.sum())
+        if not total:
+            continue
+        b = np.repeat(np.arange(len(scenes)), counts)
+        j = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        a[mask][b, j] = True
+        for name in fields:
+            a[name][b, j] = np.concatenate([getattr(s, name) for s in scenes])
     return _batch(a, dim, h, dtype)
 
 
