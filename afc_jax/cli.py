@@ -520,6 +520,17 @@ def _keep_freed_memory() -> None:
     libc.mallopt(M_TOP_PAD, 64 << 20)  # and the heap grown 64 MB at a time
 
 
+def _quick_thread_switches() -> None:
+    """Hand the GIL between this process's threads every 0.5 ms rather than Python's 5 ms: a thread that
+    leaves the interpreter (an executable's load, a compiled call) waits up to the switch interval to get
+    it back while the reading or the rows' conversion runs Python in the main thread. Measured on the
+    3D mixed file's ``check`` (2,555 scenes, 2-core machine, six alternated runs each): the first
+    executable's load beside the reading 0.23-0.24 s against 0.31-0.36 s (alone: 0.23 s), the whole
+    run 1.72 s against 1.78 s (median); the mixed file 2.30 s against 2.35 s. Process-wide, so only
+    for the console script (``run``), not for ``main`` called from a program."""
+    sys.setswitchinterval(5e-4)
+
+
 def run() -> None:
     """The ``afc-jax`` console script: :func:`main`, then a quick exit. Once every output is written and
     flushed (files are closed by the commands, worker threads joined, Dask clients closed) and the exit
@@ -533,6 +544,7 @@ def run() -> None:
 
     _one_kernel_loops(os.environ)
     _keep_freed_memory()
+    _quick_thread_switches()
     rc = main()
     try:
         sys.stdout.flush()

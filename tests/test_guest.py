@@ -9,8 +9,9 @@ import sys
 from conftest import ROOT, TESTS
 
 SCRIPT = r"""
-import json, os, sys
+import contextlib, io, json, os, sys
 env_before = dict(os.environ)
+switch_before = sys.getswitchinterval()
 import jax, jax.numpy as jnp
 snapshot = lambda: {k: repr(v) for k, v in jax.config.values.items()}
 before = snapshot()
@@ -25,7 +26,7 @@ one = afc_jax.check(cases[0]["scene"])
 batch = afc_jax.pack([afc_jax.parse_scene(gen.paper_case(k)) for k in (1, 2, 3)], dtype="float32")
 res = afc_jax.analyse_batch(batch)
 q = afc_jax.quality(batch, 1e-3)
-print(json.dumps({
+out = {
     "env_same": dict(os.environ) == env_before,
     "settings_same": before == after_import == snapshot(),
     "x64": jax.config.jax_enable_x64,
@@ -34,7 +35,14 @@ print(json.dumps({
     "one": [one, reports[0]],
     "f32": [str(res.z_second.dtype), [bool(v) for v in res.first_kind], [bool(v) for v in res.second_kind],
             bool(jnp.all(jnp.isfinite(q.second))), str(q.second.dtype)],
-}))
+}
+# the CLI's main called from a program: it configures JAX (float64, its cache), but not the thread
+# switch interval, which only the console script sets for its own process
+import afc_jax.cli
+with contextlib.redirect_stdout(io.StringIO()):
+    afc_jax.cli.main(["check", "--json", "--quiet", "examples/paper_case3.json"])
+out["switch_same"] = sys.getswitchinterval() == switch_before
+print(json.dumps(out))
 """
 
 
@@ -65,7 +73,7 @@ def test_import_changes_nothing_and_the_api_answers_in_float64():
     )
     assert p.returncode == 0, p.stderr[-3000:]
     out = json.loads(p.stdout.splitlines()[-1])
-    assert out["env_same"] and out["settings_same"] and out["x64"] is False
+    assert out["env_same"] and out["settings_same"] and out["x64"] is False and out["switch_same"]
     assert out["dtypes"] == ["float32"] * 3
     ref = [json.loads(line) for line in cases.read_text().splitlines() if line.strip()]
     assert out["verdicts"] == [[r["first_kind"], r["per_object"], r["second_kind"]] for r in ref]
