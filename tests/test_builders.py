@@ -6,6 +6,7 @@ import pytest
 
 import afc_jax
 from afc_jax import generate as gen
+from afc_jax._scene import blank_batch
 from highs_oracle import matrices, rank
 
 
@@ -111,3 +112,31 @@ def test_builders_are_jittable_per_scene_and_vmapped():
     scenes, batch = batch_of(gen.random_scenes(8, seed=3, dims=(2,)))
     DG = jax.jit(jax.vmap(afc_jax.build_DG))(batch)
     assert DG.shape == (8, 3 * batch.masses.shape[1], 3)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_pack_places_every_scene_in_its_slots_and_pads_like_a_blank_batch(dim):
+    scenes = [afc_jax.parse_scene(s) for s in gen.random_scenes(30, seed=40 + dim, dims=(dim,))]
+    M, F, C = (max(getattr(s, k) for s in scenes) + 1 for k in ("m", "n", "r"))
+    batch = afc_jax.pack(scenes, M=M, F=F, C=C)
+    blank = blank_batch(dim, scenes[0].edges_per_contact, len(scenes), M, F, C)
+    for b, s in enumerate(scenes):
+        assert afc_jax.unpack(batch, s, b) == s
+        assert [int(np.sum(batch.object_mask[b])), int(np.sum(batch.finger_mask[b])),
+                int(np.sum(batch.contact_mask[b]))] == [s.m, s.n, s.r]  # fmt: skip
+    for name in ("positions", "masses", "inertias", "finger_objects", "finger_points", "finger_normals",
+                 "finger_mu", "contact_objects", "contact_points", "contact_normals", "contact_mu"):  # fmt: skip
+        x, pad = np.asarray(getattr(batch, name)), np.asarray(getattr(blank, name))
+        assert x.dtype == pad.dtype, name
+        mask = {"positions": "object", "masses": "object", "inertias": "object"}.get(name, name.split("_")[0])
+        empty = ~np.asarray(getattr(batch, f"{mask}_mask"))
+        np.testing.assert_array_equal(x[empty], pad[empty], err_msg=name)
+
+
+def test_pack_names_the_scene_larger_than_the_padding():
+    scenes = [afc_jax.parse_scene(gen.paper_case(k)) for k in (1, 2, 3)]
+    small = min(s.n for s in scenes)
+    big = next(b for b, s in enumerate(scenes) if s.n > small)
+    s = scenes[big]
+    with pytest.raises(ValueError, match=rf"pack: scene {big} has \(m, n, r\) = \({s.m}, {s.n}, {s.r}\)"):
+        afc_jax.pack(scenes, F=small)
