@@ -372,6 +372,21 @@ class ShapeCache:
         call it in their own thread, then run the program in a worker thread (``map_in_threads``)."""
         self._get(args, static)
 
+    def call_if_held(self, *args, **static):
+        """``self(*args, **static)`` where this shape's program is held or being loaded in the background
+        (``load_in_background``: then after that load), else None: it never traces or compiles, so it may
+        run in a worker thread (``Analyser`` solves the chunks read so far while it reads the rest)."""
+        leaves, tree = jax.tree.flatten(args)
+        key = self._key(leaves, tree, static)
+        with _lock:
+            entry = _programs.get(key)
+            pending = _pending.get(key) if entry is None else None
+        if pending is not None:
+            pending.wait()
+            with _lock:
+                entry = _programs.get(key)
+        return None if entry is None else entry(leaves)
+
     def loader(self, *args, **static) -> Callable[[], bool] | None:
         """A call that loads this shape's compiled executable from the program store without tracing or
         compiling anything, and returns whether the shape is held then; None where the store keeps no

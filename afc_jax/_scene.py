@@ -20,12 +20,15 @@ import jax
 import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
+from ._plain_scene import plain_fields
 from ._pytree import pytree, static
 from ._auto_contacts import auto_contacts, scene_size
 from ._contacts import kinds_apart, model_sizes, program_shape
 from ._shapes import ROUND, object_mass, parse_shape, round_shape
 from ._validate import (  # noqa: F401  (SceneError and the limits are re-exported)
     MAX_MAGNITUDE,
+    MAX_MASS_RATIO,
+    MAX_OFFSET,
     MIN_POSITIVE,
     SceneError,
     _check_keys,
@@ -161,7 +164,6 @@ DEFAULT_CONTACT_TOLERANCE = 1e-6  # gap (relative to the scene's size) within wh
 CONTACT_KEYS = ("objects", "point", "normal", "mu")
 
 
-MAX_OFFSET = 1e10  # how far from the origin, in the scene's own size, a point may lie (float64 levers)
 
 
 def _check_resolution(dim, pos, mass, iner, groups) -> None:
@@ -191,7 +193,6 @@ def _check_resolution(dim, pos, mass, iner, groups) -> None:
             )
 
 
-MAX_MASS_RATIO = 1e6  # how many times heavier than the lightest object another may be (docs/model.md)
 
 
 def _check_mass_ratio(mass, fields) -> None:
@@ -247,6 +248,11 @@ def parse_scene(data: Any, base_dir: str | Path | None = None) -> Scene:
     h = data.get("friction_edges", 8)
     if type(h) is not int or not 3 <= h <= 64:  # checked in 2D too, where cones have their two exact edges
         raise SceneError("friction_edges", f"must be an integer >= 3 (and <= 64), got {_show(h)}")
+    fields = plain_fields(data, dim)  # the plain form's fast path: None where the path below must look
+    if fields is not None:
+        m, n, r = len(fields["masses"]), len(fields["finger_mu"]), len(fields["contact_mu"])
+        if program_bytes(dim, m, n, r, h if dim == 3 else 2) <= MAX_SCENE_BYTES:
+            return Scene(**fields, friction_edges=h if dim == 3 else 2)
     objects = _list(_get(data, "objects", ""), "objects")
     if not objects:
         raise SceneError("objects", "a scene needs at least one object")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
 
@@ -475,5 +475,13 @@ def round_shape(dim: int, centre, radius: float) -> Shape:
     """The disc/sphere of the ``radius`` shorthand (no validation: the caller has checked both)."""
     t = "disc" if dim == 2 else "sphere"
     measure = math.pi * radius * radius if dim == 2 else 4 / 3 * math.pi * radius**3
-    return Shape(t, dim, ROUND, np.array(centre, float), {"type": t, "radius": radius}, radius=radius, measure=measure)
+    # made without the frozen dataclass's __init__, which sets each of its 12 fields through
+    # object.__setattr__ (3.8 us; a file of 20,000 scenes of three discs makes 60,000 of them)
+    shape = object.__new__(Shape)
+    shape.__dict__.update(_DEFAULTS, type=t, dim=dim, kind=ROUND, centre=np.array(centre, float),
+                          spec={"type": t, "radius": radius}, radius=radius, measure=measure)  # fmt: skip
+    return shape
+
+
+_DEFAULTS = {f.name: f.default for f in fields(Shape) if f.default is not MISSING}
 

@@ -23,6 +23,8 @@ def _is_number(x) -> bool:
 # MIN_POSITIVE. Beyond these the products formed by the programs (mass x length^2, ...) leave float64.
 MAX_MAGNITUDE = 1e100
 MIN_POSITIVE = 1e-100
+MAX_OFFSET = 1e10  # how far from the origin, in the scene's own size, a point may lie (float64 levers)
+MAX_MASS_RATIO = 1e6  # how many times heavier than the lightest object another may be (docs/model.md)
 
 
 def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) -> float:
@@ -39,7 +41,7 @@ def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) ->
     try:
         v = float(x)
     except OverflowError:
-        v = math.copysign(math.inf, x)
+        v = math.inf if x > 0 else -math.inf  # an int too large for a float
     if not math.isfinite(v):
         raise SceneError(where, f"must be finite, got {v}")
     if positive and not v > 0:

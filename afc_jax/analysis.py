@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
@@ -183,10 +184,43 @@ class Analyser:
         # scenes at these shapes, whose executables start loading as soon as a chunk shows a failing scene
         self._shape_of: dict[int, tuple] = {}
         self._distance_loads: dict[tuple, threading.Thread | None] = {}
+        # chunks solved while the rest is read (``anticipate``, then ``add`` and ``skip``): the chunks planned
+        # from the sizes, by the record position of their last scene; per record position, its scene's index
+        # (None: not a scene); the chunks started, as (part, shape, future)
+        self._ahead: dict[int, list[tuple]] = {}
+        self._record_scene: list[int | None] = []
+        self._started: list[tuple] = []
+        self._pool: ThreadPoolExecutor | None = None
 
     def add(self, scene: Scene) -> int:
         self.scenes.append(scene)
+        self._advance(len(self.scenes) - 1)
         return len(self.scenes) - 1
+
+    def skip(self) -> None:
+        """Count a record that is not a scene (an invalid one), so that the records stay in step with the
+        sizes given to :meth:`anticipate`."""
+        self._advance(None)
+
+    def _advance(self, k: int | None) -> None:
+        """The next record is scene ``k`` (None: not a scene); start the chunks of the plan it completes."""
+        self._record_scene.append(k)
+        for chunk in self._ahead.pop(len(self._record_scene) - 1, ()):
+            self._start(*chunk)
+
+    def _start(self, key: tuple, records: list[int], sizes: list[tuple], size: int, split: bool) -> None:
+        """Solve a planned chunk (its scenes' record positions and the sizes it was planned with) in the
+        background now, if every one of its records is the scene it was planned for: a record found invalid,
+        or with other sizes than its JSON gave, leaves its chunk's scenes to ``finish``."""
+        part = [self._record_scene[p] for p in records]
+        if any(k is None or _sizes_of(self.scenes[k]) != want for k, want in zip(part, sizes)):
+            return
+        part, batch = self._chunk(part, key, size)
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="afc-jax-ahead")
+        level = self._levels[0]
+        kw = dict(level, all_directions=self._all or level["careful"], split_kinds=split)
+        self._started.append((part, (key, size, split), self._pool.submit(_solve_if_held, batch, kw)))
 
     def _batches(self, idx: list[int], record: bool = False):
         """``(part, batch, split)`` for ``scenes[idx]``, in the chunks of :func:`_plan` (each chunk's last
@@ -242,16 +276,24 @@ class Analyser:
             if item not in shapes:
                 shapes.append(item)
 
-        loads = []
+        loads, held = [], set()
         with jax.enable_x64(True):  # as ``finish`` runs
-            for (dim, h, M, F, C), size, split in shapes[:MAX_ANTICIPATED]:
+            for item in shapes[:MAX_ANTICIPATED]:
+                (dim, h, M, F, C), size, split = item
                 load = _analyse_job.loader(
                     blank_batch(dim, h, size, M, F, C), split_kinds=split, all_directions=self._all, **self._levels[0]
                 )
                 if load is not None:
                     loads.append(load)
+                    held.add(item)
         if not loads:
             return None
+        # the chunks of the shapes being loaded are solved as soon as their scenes are read (``_start``)
+        records = [p for p, s in enumerate(sizes) if s is not None]
+        for key, part, size, split in _plan(known, self.threads, self.chunk_scenes):
+            if (key, size, split) in held:
+                chunk = (key, [records[j] for j in part], [tuple(known[j]) for j in part], size, split)
+                self._ahead.setdefault(records[part[-1]], []).append(chunk)
 
         self._preload = load_in_background(loads)
         return self._preload
@@ -265,8 +307,8 @@ class Analyser:
         solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], split_kinds=pb[2], **kw)))  # noqa: E731
         prepare = lambda pb: _analyse_job.prepare(pb[1], split_kinds=pb[2], **kw)  # noqa: E731
         first = level is self._levels[0]
-        batches = self._batches([int(k) for k in idx], record=first)
-        for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
+
+        def take(part, res):
             rows = _rows(res, part, self.scenes, self.details)
             for k, row in zip(part, rows):
                 out[pos[k]] = row
@@ -274,6 +316,23 @@ class Analyser:
                 self._anticipate_distances(self._shape_of[part[0]])
             if self.progress is not None and first:
                 self.progress(len(part))
+
+        rest = [int(k) for k in idx]
+        if first and self._started:  # the chunks solved while the scenes were read
+            done = set()
+            for part, shape, future in self._started:
+                res = future.result()
+                if res is None:  # its shape was not loaded after all: solved below
+                    continue
+                for k in part:
+                    self._shape_of[k] = shape
+                take(part, res)
+                done.update(part)
+            self._started = []
+            rest = [k for k in rest if k not in done]
+        batches = self._batches(rest, record=first)
+        for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
+            take(part, res)
         return out
 
     def _distances(self, out: list[dict]) -> None:
@@ -325,6 +384,9 @@ class Analyser:
         for thread in [self._preload, *self._distance_loads.values()]:
             if thread is not None:  # done by now (loads of shapes not needed after all)
                 thread.join()
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
         return out
 
 
@@ -344,6 +406,19 @@ def analyse_arrays(
     for s in scenes:
         an.add(s)
     return an.finish()
+
+
+def _sizes_of(scene: Scene) -> tuple[int, int, int, int, int]:
+    """``(dim, edges_per_contact, m, n, r)``, as ``_scene.scene_sizes`` reads them off a scene's JSON."""
+    return scene.dim, scene.edges_per_contact, scene.m, scene.n, scene.r
+
+
+def _solve_if_held(batch, kw: dict):
+    """The first pass's analysis of one chunk in a worker thread (in float64, like ``finish``), or None where
+    its shape's program is not held or loaded (it is then solved in ``finish``: never compiled here)."""
+    with jax.enable_x64(True):
+        res = _analyse_job.call_if_held(batch, **kw)
+        return None if res is None else jax.device_get(res)
 
 
 def _shape_key(part_batch) -> tuple:

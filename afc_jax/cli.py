@@ -88,6 +88,8 @@ def _check(args, analyser, bar) -> int:
                 records.append(rec)
                 if rec.scene is not None:
                     analyser.add(rec.scene)
+                else:
+                    analyser.skip()
         except FileError as e:
             file_errors.append(str(e))
             print(f"afc-jax: {e}", file=sys.stderr)

@@ -306,3 +306,52 @@ def test_a_call_waits_for_the_background_load_of_its_shape():
     assert got[0] == "loaded" and order == ["mine"]  # before the second load ended
     thread.join()
     assert order == ["mine", "other"] and not c._pending
+
+
+STREAM_SCRIPT = """
+import sys, afc_jax.analysis as an
+from afc_jax.cli import main
+ahead = []
+start = an.Analyser._start
+def spy(self, *args):
+    start(self, *args)
+    ahead.append(len(self._started))
+an.Analyser._start = spy
+rc = main(["check", "--json", "--quiet", "--no-distance", *sys.argv[1:]])
+print("AHEAD", len(ahead), max(ahead, default=0), file=sys.stderr)
+sys.exit(rc)
+"""
+
+
+def test_chunks_are_solved_while_the_file_is_read(tmp_path):
+    """``afc-jax check`` with stored executables solves each planned chunk in the background as soon as its
+    last scene is read (``Analyser.skip`` keeps invalid records in step with the sizes); chunks with an
+    invalid record or sizes other than their JSON gave are left to ``finish``. The output is the same as a
+    process that solved nothing ahead (the first, with no stored executables)."""
+    import json
+
+    import numpy as np
+
+    from afc_jax import generate as gen
+
+    rng = np.random.default_rng(4)
+    lines = [json.dumps(gen.random_scene(rng, 2, 3, 3)) for _ in range(1100)]  # one shape, chunks of 560
+    lines[20] = "{not json"
+    bad = gen.random_scene(rng, 2, 3, 3)
+    bad["fingers"][0]["mu"] = -1.0
+    lines[700] = json.dumps(bad)  # its sizes read off, then found invalid: its chunk is solved in finish
+    path = tmp_path / "scenes.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    env = dict(os.environ, AFC_JAX_CACHE_DIR=str(tmp_path / "cache"))
+    outs, ahead = [], []
+    for _ in range(2):
+        r = subprocess.run([sys.executable, "-c", STREAM_SCRIPT, str(path)], capture_output=True, text=True,
+                           env=env, timeout=900)  # fmt: skip
+        assert r.returncode == 1, r.stderr[-3000:]  # two invalid records
+        outs.append(r.stdout)
+        ahead.append([int(x) for x in r.stderr.split("AHEAD")[1].split()])
+    assert ahead[0] == [0, 0]  # nothing stored yet: nothing solved ahead
+    assert ahead[1] == [2, 1]  # of the two chunks, the one without a bad record, solved while the rest was read
+    assert outs[0] == outs[1]
+    rows = [json.loads(x) for x in outs[1].splitlines()]
+    assert len(rows) == 1100 and sum("error" in x for x in rows) == 2
