@@ -151,6 +151,9 @@ class Analyser:
     without the LP engine's in-call spare re-solve). Scenes with a program that ended ``MAX_ITER`` or
     ``NUMERICAL`` are regrouped and run again (with it, where the first pass went without), then with the
     careful settings (``afc_jax._driver``); what is still undecided then is reported as undecided.
+    After :meth:`anticipate` (the CLI), each planned chunk is solved in the background as soon as its
+    last scene is added, while the caller reads the rest (call :meth:`skip` for a record that is not a
+    scene); ``finish`` then solves only what is left.
     """
 
     def __init__(

@@ -108,6 +108,10 @@ def _read_text(path: str | Path) -> tuple[str, str, bool]:
         raise FileError(f"{path}: cannot read file: {e}") from e
 
 
+HELD_TEXT = 32 * 2**20  # a .jsonl file up to this size is decoded once (``SceneFile.sizes``), not twice
+_UNREAD = object()  # a line that is not JSON for orjson (``_parse`` reads it again and says why)
+
+
 class SceneFile:
     """A scene file (or standard input) read into memory and not yet decoded: :meth:`sizes` reads off each
     scene's sizes without validating it, :meth:`records` validates. :func:`open_scene_file` makes one."""
@@ -115,6 +119,7 @@ class SceneFile:
     def __init__(self, name: str, text: str, jsonl: bool):
         self.name, self.text, self.jsonl, self.base = name, text, jsonl, _base_dir(name)
         self._items: list | None = None  # a .json file's scenes, decoded once
+        self._decoded: list | None = None  # a small .jsonl file's scenes as ``sizes`` decoded them
 
     def _json_items(self) -> list:
         """The scenes of a ``.json`` file (one, or a list), decoded once; FileError if it is not JSON."""
@@ -132,13 +137,18 @@ class SceneFile:
     def sizes(self) -> list[tuple | None]:
         """Per scene, ``(dim, edges_per_contact, m, n, r)`` as its JSON gives them (``_scene.scene_sizes``;
         None where they cannot be read off before validation)."""
-        if self.jsonl:  # each line decoded here and again by records (12 us a scene), not held: a large
-            out = []  # file's decoded dicts would take several times the memory of its scenes
+        if self.jsonl:  # each line decoded here; the decoded scenes are kept for records only for a file
+            out = []  # of at most HELD_TEXT characters (they take about 5x its memory), else decoded again
+            held = [] if len(self.text) <= HELD_TEXT else None
             for _, line in self._lines():
                 try:
-                    out.append(scene_sizes(orjson.loads(line)))
+                    obj = orjson.loads(line)
                 except orjson.JSONDecodeError:
-                    out.append(None)
+                    obj = _UNREAD
+                out.append(None if obj is _UNREAD else scene_sizes(obj))
+                if held is not None:
+                    held.append(obj)
+            self._decoded = held
             return out
         try:
             return [scene_sizes(item) for item in self._json_items()]
@@ -148,8 +158,13 @@ class SceneFile:
     def records(self, *, keep_raw: bool = False) -> Iterator[Record]:
         """A :class:`Record` per scene, in file order (see :func:`read_records`)."""
         if self.jsonl:
+            held, self._decoded = self._decoded, None
             for k, (lineno, line) in enumerate(self._lines()):
-                yield _parse(self.name, k, line, keep_raw=keep_raw, lineno=lineno, base=self.base)
+                obj = None
+                if held is not None:
+                    obj, held[k] = held[k], None  # let go of each decoded scene once it is validated
+                obj = None if obj is _UNREAD else obj
+                yield _parse(self.name, k, line, obj=obj, keep_raw=keep_raw, lineno=lineno, base=self.base)
             return
         for k, item in enumerate(self._json_items()):
             yield _parse(self.name, k, None, obj=item, keep_raw=keep_raw, base=self.base)

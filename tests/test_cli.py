@@ -154,3 +154,21 @@ def test_the_console_script_keeps_freed_memory_for_the_next_buffers():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["1", "0"], out.stdout + out.stderr
+
+
+def test_a_file_decoded_once_or_twice_gives_the_same_records(monkeypatch):
+    """``SceneFile.sizes`` keeps the scenes it decoded for ``records`` in a small file (``io.HELD_TEXT``) and
+    decodes a large one again: the records (scenes, errors, raw JSON) are the same either way."""
+    from afc_jax import io
+
+    batch = ROOT / "examples" / "batch_with_errors.jsonl"
+    got = []
+    for held in (io.HELD_TEXT, 0):
+        monkeypatch.setattr(io, "HELD_TEXT", held)
+        f = io.open_scene_file(batch)
+        sizes = f.sizes()
+        assert (f._decoded is not None) == bool(held)
+        got.append((sizes, [(r.index, r.scene, r.error, r.raw) for r in f.records(keep_raw=True)]))
+        assert f._decoded is None
+    assert got[0] == got[1]
+    assert sum(r[2] is not None for r in got[0][1]) == 3

@@ -54,6 +54,7 @@ CASES = [
     (GOOD2, ["fingers", 0, "point"], [1.0, 2.0, 3.0], "fingers[0].point", "2 components"),
     (GOOD2, ["objects", 1, "position"], [0.0], "objects[1].position", "2 components"),
     (GOOD2, ["objects", 0, "mass"], 0.0, "objects[0].mass", "positive"),
+    (GOOD2, ["objects", 0, "mass"], 10**400, "objects[0].mass", "finite"),  # an int too large for a float
     (GOOD2, ["objects", 0, "mass"], -2.0, "objects[0].mass", "positive"),
     (GOOD2, ["objects", 2, "inertia"], -0.5, "objects[2].inertia", "positive"),
     (GOOD2, ["objects", 2, "mass"], KeyError, "objects[2].mass", "missing"),
