@@ -220,7 +220,9 @@ class Analyser:
             return
         part, batch = self._chunk(part, key, size)
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="afc-jax-ahead")
+            # one thread fewer than the cores while the main thread reads: the reading is the longer part,
+            # and with all cores solving it ran slower (line3 file, 2 cores: 5.53-5.57 against 5.75-6.44 s)
+            self._pool = ThreadPoolExecutor(max(1, self.threads - 1), thread_name_prefix="afc-jax-ahead")
         level = self._levels[0]
         kw = dict(level, all_directions=self._all or level["careful"], split_kinds=split)
         self._started.append((part, (key, size, split), self._pool.submit(_solve_if_held, batch, kw)))
