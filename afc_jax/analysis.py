@@ -194,6 +194,7 @@ class Analyser:
         self._record_scene: list[int | None] = []
         self._started: list[tuple] = []
         self._pool: ThreadPoolExecutor | None = None
+        self._solving: threading.Semaphore | None = None
 
     def add(self, scene: Scene) -> int:
         self.scenes.append(scene)
@@ -220,12 +221,15 @@ class Analyser:
             return
         part, batch = self._chunk(part, key, size)
         if self._pool is None:
-            # one thread fewer than the cores while the main thread reads: the reading is the longer part,
-            # and with all cores solving it ran slower (line3 file, 2 cores: 5.53-5.57 against 5.75-6.44 s)
-            self._pool = ThreadPoolExecutor(max(1, self.threads - 1), thread_name_prefix="afc-jax-ahead")
+            self._pool = ThreadPoolExecutor(self.threads, thread_name_prefix="afc-jax-ahead")
+            # one thread fewer than the cores solves while the main thread reads (the reading is the longer
+            # part, and with all cores solving it ran slower: line3 file, 2 cores, 5.53-5.57 s against
+            # 5.75-6.44 s); ``finish`` lets the last one in for the chunks still queued
+            self._solving = threading.Semaphore(max(1, self.threads - 1))
         level = self._levels[0]
         kw = dict(level, all_directions=self._all or level["careful"], split_kinds=split)
-        self._started.append((part, (key, size, split), self._pool.submit(_solve_if_held, batch, kw)))
+        future = self._pool.submit(_solve_if_held, batch, kw, self._solving)
+        self._started.append((part, (key, size, split), future))
 
     def _batches(self, idx: list[int], record: bool = False):
         """``(part, batch, split)`` for ``scenes[idx]``, in the chunks of :func:`_plan` (each chunk's last
@@ -324,6 +328,8 @@ class Analyser:
 
         rest = [int(k) for k in idx]
         if first and self._started:  # the chunks solved while the scenes were read
+            if self.threads > 1:
+                self._solving.release()  # the reading is over: every thread of the pool solves what is queued
             done = set()
             for part, shape, future in self._started:
                 res = future.result()
@@ -418,10 +424,11 @@ def _sizes_of(scene: Scene) -> tuple[int, int, int, int, int]:
     return scene.dim, scene.edges_per_contact, scene.m, scene.n, scene.r
 
 
-def _solve_if_held(batch, kw: dict):
-    """The first pass's analysis of one chunk in a worker thread (in float64, like ``finish``), or None where
-    its shape's program is not held or loaded (it is then solved in ``finish``: never compiled here)."""
-    with jax.enable_x64(True):
+def _solve_if_held(batch, kw: dict, solving: threading.Semaphore):
+    """The first pass's analysis of one chunk in a worker thread (in float64, like ``finish``; while one of
+    the ``solving`` permits is held), or None where its shape's program is not held or loaded (it is then
+    solved in ``finish``: never compiled here)."""
+    with solving, jax.enable_x64(True):
         res = _analyse_job.call_if_held(batch, **kw)
         return None if res is None else jax.device_get(res)
 
