@@ -174,6 +174,9 @@ def cmd_sweep(args) -> int:
         from tqdm import tqdm
 
         bar = tqdm(total=None if args.adaptive else total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
+    # the base scene's picture (and matplotlib's import) drawn beside the solve, which releases the GIL (0.85 s
+    # of a 7.7 s sweep of six discs when drawn after it), and written once the sweep has run
+    picture = _in_background(_png, draw_scene, spec["scene"], title="base scene of the sweep")
     try:
         summary = run_sweep(
             spec,
@@ -193,7 +196,7 @@ def cmd_sweep(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    draw_scene(spec["scene"], f"{args.out}/scene.png", title="base scene of the sweep")
+    Path(args.out, "scene.png").write_bytes(picture())
     if samples is not None and summary.get("estimates"):
         from .plot import sample_marginals
 
@@ -308,6 +311,41 @@ def cmd_optimise(args) -> int:
         )
     )
     return 0
+
+
+def _in_background(fn, *args, **kwargs):
+    """Start ``fn(*args, **kwargs)`` in a thread; the returned call waits for it and returns its result (or
+    raises its error)."""
+    import threading
+
+    out: list = []
+
+    def run():
+        try:
+            out.append((True, fn(*args, **kwargs)))
+        except BaseException as e:  # noqa: BLE001 (raised again in the caller's thread)
+            out.append((False, e))
+
+    thread = threading.Thread(target=run, name="afc-jax-picture", daemon=True)
+    thread.start()
+
+    def wait():
+        thread.join()
+        ok, value = out[0]
+        if not ok:
+            raise value
+        return value
+
+    return wait
+
+
+def _png(draw, *args, **kwargs) -> bytes:
+    """The PNG a ``plot`` function ``draw(*args, out_png, **kwargs)`` writes, as bytes."""
+    import io
+
+    buf = io.BytesIO()
+    draw(*args, buf, **kwargs)
+    return buf.getvalue()
 
 
 def _configure_process() -> None:

@@ -3,6 +3,7 @@ never switched and no window opens)."""
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -148,8 +149,12 @@ def sample_marginals(summary: dict, out_png: str | Path):
     names = list(est["first"]["marginals"])
     cols = min(4, len(names))
     rows = -(-len(names) // cols)
-    fig = Figure(figsize=(3.2 * cols, 2.4 * rows + 0.6))
+    W, H = 3.2 * cols, 2.4 * rows + 0.6
+    fig = Figure(figsize=(W, H))
     axs = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    # margins in inches, not tight_layout (0.35-0.39 s for twelve panels, a third of the picture's time)
+    fig.subplots_adjust(left=0.45 / W, right=1 - 0.15 / W, bottom=0.35 / H, top=1 - 0.85 / H, wspace=0.25,
+                        hspace=0.5)  # fmt: skip
     for ax, name in zip(axs, names):
         for kind, color in (("first", "tab:blue"), ("second", "tab:orange")):
             m = est[kind]["marginals"][name]
@@ -167,7 +172,6 @@ def sample_marginals(summary: dict, out_png: str | Path):
         f"{s2['fraction']:.3%} [{s2['ci95'][0]:.3%}, {s2['ci95'][1]:.3%}] (95%)",
         fontsize=9,
     )
-    fig.tight_layout()
     fig.savefig(out_png, dpi=110)
     return fig
 
@@ -224,10 +228,10 @@ def convergence(result: dict, out_png: str | Path) -> None:
     fig.savefig(out_png, dpi=110)
 
 
-def draw_scene(scene, out_png: str | Path, *, title: str = "") -> None:
+def draw_scene(scene, out_png: str | Path | io.IOBase, *, title: str = "") -> None:
     """Draw a scene (a dict in the scene format or a :class:`~afc_jax.Scene`): the objects' shapes (2D in
     the plane, 3D in perspective), contact points, the friction-cone edges of every contact and the fingers
-    as arrows along their normals."""
+    as arrows along their normals. ``out_png``: a path, or a binary file the PNG is written to."""
     from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
     from ._scene import parse_scene
