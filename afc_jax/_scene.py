@@ -164,8 +164,6 @@ DEFAULT_CONTACT_TOLERANCE = 1e-6  # gap (relative to the scene's size) within wh
 CONTACT_KEYS = ("objects", "point", "normal", "mu")
 
 
-
-
 def _check_resolution(dim, pos, mass, iner, groups) -> None:
     """Refuse a scene so far from the origin, for its size, that float64 cannot resolve its levers (a point
     1e50 away from the origin with parts 1 across has no lever left at all)."""
@@ -191,8 +189,6 @@ def _check_resolution(dim, pos, mass, iner, groups) -> None:
                 f"scene's size (radius of gyration {L:.3g}): float64 cannot resolve its levers there; "
                 "move the scene nearer the origin",
             )
-
-
 
 
 def _check_mass_ratio(mass, fields) -> None:
