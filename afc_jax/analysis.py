@@ -279,11 +279,8 @@ class Analyser:
         known = [_Sizes(*s) for s in sizes if s is not None]
         if not known or _compiled_store() is None:
             return None
-        shapes = []
-        for key, part, size, split in _plan(known, self.threads, self.chunk_scenes):
-            item = (key, size, split)
-            if item not in shapes:
-                shapes.append(item)
+        plan = _plan(known, self.threads, self.chunk_scenes)
+        shapes = list(dict.fromkeys((key, size, split) for key, _, size, split in plan))
 
         loads, held = [], set()
         with jax.enable_x64(True):  # as ``finish`` runs
@@ -299,7 +296,7 @@ class Analyser:
             return None
         # the chunks of the shapes being loaded are solved as soon as their scenes are read (``_start``)
         records = [p for p, s in enumerate(sizes) if s is not None]
-        for key, part, size, split in _plan(known, self.threads, self.chunk_scenes):
+        for key, part, size, split in plan:
             if (key, size, split) in held:
                 chunk = (key, [records[j] for j in part], [tuple(known[j]) for j in part], size, split)
                 self._ahead.setdefault(records[part[-1]], []).append(chunk)
@@ -328,8 +325,7 @@ class Analyser:
 
         rest = [int(k) for k in idx]
         if first and self._started:  # the chunks solved while the scenes were read
-            if self.threads > 1:
-                self._solving.release()  # the reading is over: every thread of the pool solves what is queued
+            self._solving.release()  # the reading is over: every thread of the pool solves what is queued
             done = set()
             for part, shape, future in self._started:
                 res = future.result()

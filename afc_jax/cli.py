@@ -125,7 +125,7 @@ def _check(args, analyser, bar) -> int:
 
 def cmd_sweep(args) -> int:
     import json as _json
-
+    from concurrent.futures import ThreadPoolExecutor
     from pathlib import Path
 
     from ._store import StoreBusy
@@ -176,7 +176,9 @@ def cmd_sweep(args) -> int:
         bar = tqdm(total=None if args.adaptive else total, unit="placement", file=sys.stderr, desc="afc-jax sweep")
     # the base scene's picture (and matplotlib's import) drawn beside the solve, which releases the GIL (0.85 s
     # of a 7.7 s sweep of six discs when drawn after it), and written once the sweep has run
-    picture = _in_background(_png, draw_scene, spec["scene"], title="base scene of the sweep")
+    pool = ThreadPoolExecutor(1, thread_name_prefix="afc-jax-picture")
+    picture = pool.submit(_png, draw_scene, spec["scene"], title="base scene of the sweep")
+    pool.shutdown(wait=False)
     try:
         summary = run_sweep(
             spec,
@@ -196,7 +198,7 @@ def cmd_sweep(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    Path(args.out, "scene.png").write_bytes(picture())
+    Path(args.out, "scene.png").write_bytes(picture.result())
     if samples is not None and summary.get("estimates"):
         from .plot import sample_marginals
 
@@ -311,32 +313,6 @@ def cmd_optimise(args) -> int:
         )
     )
     return 0
-
-
-def _in_background(fn, *args, **kwargs):
-    """Start ``fn(*args, **kwargs)`` in a thread; the returned call waits for it and returns its result (or
-    raises its error)."""
-    import threading
-
-    out: list = []
-
-    def run():
-        try:
-            out.append((True, fn(*args, **kwargs)))
-        except BaseException as e:  # noqa: BLE001 (raised again in the caller's thread)
-            out.append((False, e))
-
-    thread = threading.Thread(target=run, name="afc-jax-picture", daemon=True)
-    thread.start()
-
-    def wait():
-        thread.join()
-        ok, value = out[0]
-        if not ok:
-            raise value
-        return value
-
-    return wait
 
 
 def _png(draw, *args, **kwargs) -> bytes:
