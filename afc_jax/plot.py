@@ -69,14 +69,19 @@ def _grid_map(npz_path, kind, at, field, draw, colour_label: str, title: str, ou
     data = np.load(npz_path)
     values, axes, how = reduce_grid(data, kind, at, field=field)
     x, y = data[f"axis_{axes[0]['name']}"], data[f"axis_{axes[1]['name']}"]
-    fig = Figure(figsize=(5.5, 4.7))
+    W, H = 5.5, 4.7
+    fig = Figure(figsize=(W, H))
     ax = fig.subplots()
+    # margins in inches, not tight_layout (a third of a picture's time); room for tick labels of six
+    # characters, a two-line title, and the colour bar's ticks and label (``tests/test_sweep.py`` checks
+    # that no text leaves the picture)
+    right = 0.2 + 0.17 * colour_label.count("\n")
+    fig.subplots_adjust(left=0.8 / W, right=1 - right / W, bottom=0.6 / H, top=1 - (0.55 if how else 0.38) / H)
     im = draw(ax, x, y, values)
     fig.colorbar(im, ax=ax, label=colour_label)
     ax.set_xlabel(_label(axes[0]))
     ax.set_ylabel(_label(axes[1]))
     ax.set_title(title + (f"\n({how})" if how else ""), fontsize=10)
-    fig.tight_layout()
     if out_png is not None:
         fig.savefig(out_png, dpi=110)
     return fig
@@ -117,7 +122,7 @@ def margin_map(npz_path: str | Path, kind: str, out_png: str | Path | None = Non
             ax.contour(x, y, (Mg.T > 0).astype(float), levels=[0.5], colors="k", linewidths=1.0)
         return im
 
-    label = f"margin_{kind}: unit-free Q (> 0) or minus the distance to AFC (< 0)"
+    label = f"margin_{kind}: unit-free Q (> 0)\nor minus the distance to AFC (< 0)"
     title = f"{kind} kind: signed margin, black line = AFC boundary"
     return _grid_map(npz_path, kind, at, "margin", draw, label, title, out_png)
 
@@ -176,16 +181,19 @@ def sample_marginals(summary: dict, out_png: str | Path):
     return fig
 
 
-def marginals(npz_path: str | Path, out_png: str | Path) -> None:
+def marginals(npz_path: str | Path, out_png: str | Path):
     """For each axis of a grid sweep: the fraction of placements with each kind of AFC at each value of
-    that axis (all other axes free), one panel per axis."""
+    that axis (all other axes free), one panel per axis. Returns the Figure."""
     from matplotlib.figure import Figure  # no pyplot: the caller's backend is never touched
 
     data = np.load(npz_path)
     axes = _axes(data)
     first, second = data["first_kind_all"], data["second_kind"]
-    fig = Figure(figsize=(3.6 * len(axes), 3.2))
+    W, H = 3.6 * len(axes), 3.2
+    fig = Figure(figsize=(W, H))
     panels = fig.subplots(1, len(axes), squeeze=False)
+    # margins in inches, not tight_layout (see _grid_map)
+    fig.subplots_adjust(left=0.75 / W, right=1 - 0.15 / W, bottom=0.6 / H, top=1 - 0.15 / H, wspace=0.3)
     for k, (ax, panel) in enumerate(zip(axes, panels[0])):
         other = tuple(i for i in range(first.ndim) if i != k)
         x = data[f"axis_{ax['name']}"]
@@ -196,8 +204,8 @@ def marginals(npz_path: str | Path, out_png: str | Path) -> None:
         panel.grid(alpha=0.3)
     panels[0][0].set_ylabel("fraction of placements with AFC")
     panels[0][0].legend(fontsize=8)
-    fig.tight_layout()
     fig.savefig(out_png, dpi=110)
+    return fig
 
 
 def convergence(result: dict, out_png: str | Path) -> None:

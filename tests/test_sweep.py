@@ -240,3 +240,73 @@ def test_slices_and_marginals(tmp_path, capsys):
     assert how == "max over mu"
     assert main(["sweep", str(path), "--out", str(out), "--quiet", "--slice", "a_left=3"]) == 2
     assert "not an axis after the first two" in capsys.readouterr().err
+
+
+def _text_outside(fig) -> list[str]:
+    """What of a Figure's panels (ticks, labels, titles, legends) leaves it, and which axis (tick labels and
+    label) runs into another panel's frame."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()  # labels are placed where the tick labels leave room only when drawn
+    renderer = canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    bad = []
+    boxes = [(f"panel {k}", ax.get_tightbbox(renderer)) for k, ax in enumerate(panels)]
+    boxes += [(repr(t.get_text()), t.get_window_extent(renderer)) for t in fig.texts if t.get_text()]
+    for what, b in boxes:
+        if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > W + 0.5 or b.y1 > H + 0.5:
+            bad.append(f"{what} leaves the picture: {b}")
+    for k, ax in enumerate(panels):
+        for axis in (ax.xaxis, ax.yaxis):
+            b = axis.get_tightbbox(renderer)
+            for j, other in enumerate(panels):
+                if b is not None and j != k and b.overlaps(other.get_window_extent(renderer)):
+                    bad.append(f"an axis of panel {k} runs into panel {j}: {b}")
+    return bad
+
+
+def test_the_pictures_keep_their_texts_inside(tmp_path):
+    """The grid pictures are laid out with fixed margins (not tight_layout): long tick labels (positions in
+    millimetres), two-line titles, colour bars and every map kind stay inside the picture, clear of the
+    neighbouring panels."""
+    from afc_jax import plot
+
+    mm = gen.paper_case(2)
+    for o in mm["objects"]:
+        o["position"] = [1000.0 * x - 12500.0 for x in o["position"]]
+        o["radius"], o["mass"], o["inertia"] = 1000.0 * o["radius"], 1000.0 * o["mass"], 1e9 * o["inertia"]
+    for c in mm["fingers"] + mm["object_contacts"]:
+        c["point"] = [1000.0 * x - 12500.0 for x in c["point"]]
+    specs = {
+        "angles": {**SPEC, "margin": True},
+        "millimetres": {
+            "scene": mm,
+            "axes": [
+                {"name": "x_right", "kind": "object_position", "object": 2, "direction": [1, 0],
+                 "values": {"start": -20, "stop": 20, "num": 5}},
+                {"name": "a_left", "kind": "finger_angle", "finger": 0, "values": {"start": 150, "stop": 210, "num": 6}},
+            ],
+        },
+    }  # fmt: skip
+    for name, spec in specs.items():
+        out = tmp_path / name
+        run_sweep(spec, out, samples_out=0)
+        npz = out / "sweep.npz"
+        figs = [plot.heatmap(npz, k) for k in ("first", "second")]
+        figs += [plot.heatmap(npz, "first", at={"mu": 0.5})] if name == "angles" else []
+        figs += [plot.margin_map(npz, k) for k in ("first", "second")] if name == "angles" else []
+        figs += [plot.tolerance_map(npz, "first")] if name == "angles" else []
+        figs.append(plot.marginals(npz, out / "m.png"))
+        for fig in figs:
+            assert _text_outside(fig) == [], name
+    summary = run_sweep({**SPEC, "samples": 200, "seed": 1}, tmp_path / "samples", samples_out=0)
+    assert _text_outside(plot.sample_marginals(summary, tmp_path / "samples" / "m.png")) == []
+    # the check itself fails on a crowded picture
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(2, 1.5))
+    a, b = fig.subplots(1, 2)
+    a.set_ylabel("a long label that cannot fit"), b.set_ylabel("fraction of placements with AFC")
+    assert _text_outside(fig)
