@@ -341,14 +341,14 @@ def _dual_lanes(
     entering column (that row of B^-1 is a Farkas certificate). An artificial that leaves is never needed
     again (it is fixed at 0), so the artificial columns are not kept.
 
-    A lane whose program is done takes the next program of the queue in the same loop, so no lane waits
-    for the slowest program of a fixed chunk (measured: with chunks of 16, 2.4x more lane-steps than
-    pivots on the 3D mixed file; small tableaux are solved in fixed chunks instead, ``_dual_chunk``). The
-    step is written for one lane (``pivot``) and vmapped with the lanes as the first axis: each lane's
-    tableau is contiguous, so the rank-1 update runs along its rows and a refill copies whole tableaux
-    (measured 12-30% less time per pivot on the 3D mixed file's programs than with the lanes last, where
-    XLA transposed the gathered pivot row inside the update loop). With ``stop_at_infeasible``, a
-    program whose right-hand side ends infeasible is done: its later ones are ``SKIPPED``. Returns, per program and
+    A lane whose program is done takes the next program of the queue in the same loop, so no lane waits for the
+    slowest program of a fixed chunk (measured: with chunks of 16, 2.4x more lane-steps than pivots on the 3D
+    mixed file; small tableaux, where loops are compiled kernel by kernel, are solved in fixed chunks instead,
+    ``fixed_chunks``). The step is written for one lane (``pivot``) and vmapped with the lanes as the first
+    axis: each lane's tableau is contiguous, so the rank-1 update runs along its rows and a refill copies whole
+    tableaux (measured 12-30% less time per pivot on the 3D mixed file's programs than with the lanes last,
+    where XLA transposed the gathered pivot row inside the update loop). With ``stop_at_infeasible``, a program
+    whose right-hand side ends infeasible is done: its later ones are ``SKIPPED``. Returns, per program and
     right-hand side (P, K): status, value, pivots, and the snapshot the checks need (basic values, or the
     certificate u, and the basis: (P, K, R)).
     """
@@ -724,9 +724,7 @@ def simplex_directions(
     G, t = jnp.asarray(G), jnp.asarray(t)
     perm, tq, k0 = _dual_order(t)
     scale = _row_scale(G, tq)
-    # small tableaux (2D scenes): fixed chunks, one loop each, are cheaper than refilled lanes (a refill
-    # costs several of their pivots); larger ones: one loop whose lanes are refilled (``_dual_lanes``)
-    fixed = chunk is None and _on_cpu() and (R + 1) * (N + K + R) < FIXED_CHUNK_ENTRIES
+    fixed = chunk is None and fixed_chunks(R, N, K)
     lanes = int(max(1, min(chunk or (auto_chunk_dual(R, N, K, fixed) if _on_cpu() else P), P)))
     nchunk = -(-P // lanes)
 
@@ -801,7 +799,24 @@ def loops_in_one_kernel() -> bool:
 
 
 FIXED_CHUNK_ENTRIES = 1100
-"""Tableaux of fewer entries ((R + 1) (N + K + R)) are solved in fixed chunks, larger ones in refilled lanes."""
+"""Tableaux of fewer entries ((R + 1) (N + K + R)) are solved in fixed chunks, larger ones in refilled lanes,
+where loops are compiled kernel by kernel (a library user's process by default). Where each loop is one
+kernel (:func:`loops_in_one_kernel`, the ``afc-jax`` process), every size is solved in 4 refilled lanes:
+measured on a 2-core AMD VM, in process, warm, two runs each, against fixed chunks: 20,000 random
+placements of six discs with eight fingers 2.77-2.94 s against 3.86-4.19 s, 20,000 random 2D scenes
+(m = 1..4, up to 14 fingers) 2.12-2.37 s against 3.33-3.47 s, the line3 grid (110,592) 2.80-2.91 s against
+2.91-3.16 s, 20,000 line3 scenes 1.40-1.48 against 1.44-1.59 s, 3,000 random 3D scenes 1.18-1.19 against
+1.19-1.41 s; 2, 8 or 16 lanes were no faster than 4 on the 2D scenes (2.20-2.75 s). Kernel by kernel, six
+discs took 3.80-4.03 s either way."""
+
+
+def fixed_chunks(R: int, N: int, K: int) -> bool:
+    """Whether :func:`simplex_directions` solves programs of this size in fixed chunks (``_dual_chunk``), one
+    loop each, rather than in one loop whose lanes are refilled (``_dual_lanes``): for small tableaux (2D
+    scenes) on the CPU where loops are compiled kernel by kernel (a refill there costs several of their
+    pivots). Where each loop is one kernel (:func:`loops_in_one_kernel`: the ``afc-jax`` process) refilled
+    lanes are the faster for every size (``FIXED_CHUNK_ENTRIES``)."""
+    return _on_cpu() and not loops_in_one_kernel() and (R + 1) * (N + K + R) < FIXED_CHUNK_ENTRIES
 
 
 def auto_chunk_dual(R: int, N: int, K: int, fixed: bool = False) -> int:

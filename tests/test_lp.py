@@ -325,6 +325,17 @@ def test_loops_in_one_kernel_reads_the_processes_xla_flags(monkeypatch):
     assert env["XLA_FLAGS"] == _ONE_KERNEL
 
 
+def test_small_tableaux_get_fixed_chunks_only_where_loops_are_compiled_kernel_by_kernel(monkeypatch):
+    from afc_jax._lp import FIXED_CHUNK_ENTRIES, fixed_chunks
+
+    small, large = (13, 26, 6), (24, 120, 12)  # six discs' first-kind programs; a 3D shape's
+    assert (small[0] + 1) * sum(small) < FIXED_CHUNK_ENTRIES <= (large[0] + 1) * sum(large)
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    assert fixed_chunks(*small) and not fixed_chunks(*large)
+    monkeypatch.setenv("XLA_FLAGS", _ONE_KERNEL)  # the afc-jax process: refilled lanes for every size
+    assert not fixed_chunks(*small) and not fixed_chunks(*large)
+
+
 def test_directions_in_one_kernel_loops_give_the_same_answers(tmp_path):
     """In a process whose while loops XLA compiles into single kernels (what ``afc-jax`` asks for), the
     refilled-lane loop of large tableaux becomes one kernel (it has no scatter), with 4 lanes; small and

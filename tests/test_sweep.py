@@ -286,7 +286,8 @@ def test_the_pictures_keep_their_texts_inside(tmp_path):
             "axes": [
                 {"name": "x_right", "kind": "object_position", "object": 2, "direction": [1, 0],
                  "values": {"start": -20, "stop": 20, "num": 5}},
-                {"name": "a_left", "kind": "finger_angle", "finger": 0, "values": {"start": 150, "stop": 210, "num": 6}},
+                {"name": "a_left", "kind": "finger_angle", "finger": 0,
+                 "values": {"start": 150, "stop": 210, "num": 6}},
             ],
         },
     }  # fmt: skip
