@@ -269,8 +269,8 @@ def _text_outside(fig) -> list[str]:
 
 def test_the_pictures_keep_their_texts_inside(tmp_path):
     """The grid pictures are laid out with fixed margins (not tight_layout): long tick labels (positions in
-    millimetres), two-line titles, colour bars and every map kind stay inside the picture, clear of the
-    neighbouring panels."""
+    millimetres), a colour bar's offset (Q of 1e-8 in millimetres and grams), two-line titles and every map
+    kind stay inside the picture, clear of the neighbouring panels."""
     from afc_jax import plot
 
     mm = gen.paper_case(2)
@@ -285,7 +285,7 @@ def test_the_pictures_keep_their_texts_inside(tmp_path):
             "scene": mm,
             "axes": [
                 {"name": "x_right", "kind": "object_position", "object": 2, "direction": [1, 0],
-                 "values": {"start": -20, "stop": 20, "num": 5}},
+                 "values": {"start": -20000, "stop": 20000, "num": 5}},  # tick labels of six characters
                 {"name": "a_left", "kind": "finger_angle", "finger": 0,
                  "values": {"start": 150, "stop": 210, "num": 6}},
             ],
