@@ -12,12 +12,13 @@ three discs in a list (2-core AMD VM, one thread): 100-110 us a scene against 13
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from itertools import chain
 from operator import itemgetter
 
 import numpy as np
 
-from ._shapes import round_shape
+from ._shapes import round_shape, round_shapes
 from ._validate import MAX_MAGNITUDE, MAX_MASS_RATIO, MAX_OFFSET, MIN_POSITIVE
 
 SCENE_KEYS = frozenset(("dim", "friction_edges", "objects", "fingers", "object_contacts", "name", "comment"))
@@ -140,3 +141,194 @@ def plain_fields(data: dict, dim: int) -> dict | None:
     if not data.keys() <= SCENE_KEYS:
         return None
     return _fields(data, dim)
+
+
+def _row(data) -> tuple | None:
+    """One scene's part of :func:`plain_block`: ``((dim, h), m, n, r, has_radius, vectors, scalars, fo, pairs)``
+    with the vectors and scalars in the order of :func:`_fields`, or None (not the plain form: the caller
+    validates it alone). The values are checked by :func:`_group_fields`, for all scenes of a block at once."""
+    if type(data) is not dict:
+        return None
+    if "scene" in data and "objects" not in data:
+        data = data["scene"]
+        if type(data) is not dict:
+            return None
+    if not data.keys() <= SCENE_KEYS:
+        return None
+    dim, h = data.get("dim"), data.get("friction_edges", 8)
+    if type(dim) is not int or dim not in (2, 3) or type(h) is not int or not 3 <= h <= 64:
+        return None
+    objects = data.get("objects")
+    fingers = data.get("fingers", [])
+    contacts = data.get("object_contacts", [])
+    if type(objects) is not list or not objects or type(fingers) is not list or type(contacts) is not list:
+        return None
+    o_cols = _columns(objects, OBJECT_KEYS, _object)
+    f_cols = _columns(fingers, FINGER_KEYS, _finger)
+    c_cols = _columns(contacts, CONTACT_KEYS, _contact)
+    if o_cols is None or f_cols is None or c_cols is None:
+        return None
+    (pos, mass, iner), (fo, fp, fn, fm), (pairs, cp, cn, cm) = o_cols, f_cols, c_cols
+    has_radius = tuple(["radius" in o for o in objects])
+    radius = tuple([o["radius"] for o in objects if "radius" in o]) if True in has_radius else ()
+    vectors = pos + fp + cp + fn + cn + (iner if dim == 3 else ())
+    scalars = mass + (iner if dim == 2 else ()) + radius + fm + cm
+    return (dim, h), len(objects), len(fingers), len(contacts), has_radius, vectors, scalars, fo, pairs
+
+
+_LIST = frozenset((list,))
+
+
+def _types_ok(row: tuple, dim: int) -> bool:
+    """One scene's part of the block's type tests (each vector a list of ``dim`` numbers, each object
+    pair a list of two integers)."""
+    vec, sca, fo, pairs = row[5:9]
+    return (
+        set(map(type, vec)) <= _LIST
+        and set(map(len, vec)) == {dim}
+        and set(map(type, chain.from_iterable(vec))) <= _NUMBERS
+        and set(map(type, sca)) <= _NUMBERS
+        and (not pairs or (set(map(type, pairs)) <= _LIST and set(map(len, pairs)) == {2}))
+        and set(map(type, chain(fo, *pairs))) <= _INT
+    )
+
+
+def _arrays_ok(row: tuple) -> bool:
+    """Whether one scene's numbers make float64 and int64 arrays (a huge integer does not)."""
+    try:
+        np.array(row[5], float), np.array(row[6], float), np.array(row[7], np.int64), np.array(row[8], np.int64)
+    except (OverflowError, ValueError, TypeError):
+        return False
+    return True
+
+
+def _those(key: tuple, rows: list[tuple], ok, fits: Callable[..., bool]) -> list[dict | None]:
+    """:func:`_group_fields` of the rows marked ``ok``, None for the others."""
+    keep = [row for row, good in zip(rows, ok) if good]
+    if len(keep) == len(rows):  # nothing refused, yet the group failed: leave every scene to the caller
+        return [None] * len(rows)
+    got = iter(_group_fields(key, keep, fits) if keep else ())
+    return [next(got) if good else None for good in ok]
+
+
+def _group_fields(key: tuple, rows: list[tuple], fits: Callable[..., bool]) -> list[dict | None]:
+    """:func:`_fields` (with ``friction_edges``) for the scenes of one ``(dim, friction_edges)`` at once,
+    with numpy across all their numbers: each scene is accepted by the same tests on the same values,
+    and gets the same arrays; None for a scene that is refused (the caller validates it alone)."""
+    dim, h = key
+    edges = h if dim == 3 else 2
+    fit = {size: fits(dim, *size, edges) for size in {x[1:4] for x in rows}}
+    vectors = list(chain.from_iterable([x[5] for x in rows]))
+    scalars = list(chain.from_iterable([x[6] for x in rows]))
+    fo = list(chain.from_iterable([x[7] for x in rows]))
+    pairs = list(chain.from_iterable([x[8] for x in rows]))
+    typed = (
+        set(map(type, vectors)) <= _LIST
+        and set(map(len, vectors)) == {dim}
+        and set(map(type, chain.from_iterable(vectors))) <= _NUMBERS
+        and set(map(type, scalars)) <= _NUMBERS
+        and (not pairs or (set(map(type, pairs)) <= _LIST and set(map(len, pairs)) == {2}))
+        and set(map(type, chain(fo, *pairs))) <= _INT
+    )
+    if not (typed and all(fit.values())):
+        return _those(key, rows, [fit[x[1:4]] and _types_ok(x, dim) for x in rows], fits)
+    try:
+        V = np.array(vectors, float).reshape(-1, dim)
+        S = np.array(scalars, float)
+        FO = np.array(fo, np.int64)
+        CO = np.array(pairs, np.int64).reshape(-1, 2)
+    except (OverflowError, ValueError, TypeError):
+        return _those(key, rows, [_arrays_ok(x) for x in rows], fits)
+    # per scene: its vectors [positions m, finger points n, contact points r, finger normals n, contact
+    # normals r, 3D inertias m] and scalars [masses m, 2D inertias m, radii, finger mu n, contact mu r];
+    # ``part`` and ``kind`` say which each vector and scalar is, ``owner`` which scene it belongs to
+    B = len(rows)
+    M, Nf, R = (np.array([x[j] for x in rows], np.int64) for j in (1, 2, 3))
+    Kr = np.array([sum(x[4]) for x in rows], np.int64)  # radii
+    Lv, Ls = np.array([len(x[5]) for x in rows], np.int64), np.array([len(x[6]) for x in rows], np.int64)
+    part = np.repeat(np.tile([0, 1, 2, 3], B), np.stack([M, Nf + R, Nf + R, M if dim == 3 else 0 * M], 1).ravel())
+    kind = np.repeat(np.tile([0, 1, 2, 3], B), np.stack([M, M if dim == 2 else 0 * M, Kr, Nf + R], 1).ravel())
+    scene = np.arange(B)
+    normal = part == 2
+    with np.errstate(all="ignore"):  # the refused scenes' values may be anything
+        # finite, at most MAX_MAGNITUDE (what rounds to it may be an integer above it: refused, the number
+        # by number path decides), masses, inertias and radii positive, friction coefficients >= 0
+        absV = np.abs(V).max(1)
+        bad_v = ~np.isfinite(V).all(1) | (absV >= MAX_MAGNITUDE) | ((part == 3) & (V.min(1) < MIN_POSITIVE))
+        bad_s = ~np.isfinite(S) | (np.abs(S) >= MAX_MAGNITUDE) | np.where(kind < 3, S < MIN_POSITIVE, S < 0)
+        norms = np.array(list(map(math.hypot, *V[normal].T.tolist())), float).reshape(-1)
+        bad_v[normal] |= ~(norms > 1e-12)
+        bad = np.bincount(np.repeat(scene, Lv)[bad_v], minlength=B)
+        bad += np.bincount(np.repeat(scene, Ls)[bad_s], minlength=B)
+        if FO.size:
+            bad += np.bincount(np.repeat(scene, Nf)[(FO < 0) | (FO >= np.repeat(M, Nf))], minlength=B)
+        if CO.size:
+            wrong = (CO < 0).any(1) | (CO >= np.repeat(M, R)[:, None]).any(1) | (CO[:, 0] == CO[:, 1])
+            bad += np.bincount(np.repeat(scene, R)[wrong], minlength=B)
+        # the scene-wide tests of ``_fields`` (conservative bounds of ``parse_scene``'s, so that a last bit
+        # of a sum in another order changes only which path validates a scene, not the Scene): the masses'
+        # span, and the distance from the origin against a lower bound of the radius of gyration
+        starts = np.cumsum(M) - M
+        masses = S[kind == 0]
+        span = np.maximum.reduceat(masses, starts) > 0.5 * MAX_MASS_RATIO * np.minimum.reduceat(masses, starts)
+        J = np.add.reduceat(S[kind == 1] if dim == 2 else V[part == 3].sum(1) / 2, starts)
+        lever = np.maximum.reduceat(np.where(part <= 1, absV, 0.0), np.cumsum(Lv) - Lv)
+        far = ~(lever <= 0.5 * MAX_OFFSET * np.sqrt(J / np.add.reduceat(masses, starts)))
+    ok = (bad == 0) & ~span & ~far
+    if not ok.all():
+        return _those(key, rows, ok.tolist(), fits)
+    if normal.any():
+        V[normal] /= norms[:, None]
+    if dim == 3:
+        inertia3 = np.zeros((int(M.sum()), 3, 3))
+        inertia3[:, [0, 1, 2], [0, 1, 2]] = V[part == 3]
+    FO, CO = FO.astype(np.int32), CO.astype(np.int32)
+    round_ = iter(())
+    if Kr.any():
+        round_objects = np.fromiter(chain.from_iterable([x[4] for x in rows]), bool, int(M.sum()))
+        round_ = iter(round_shapes(dim, V[part == 0][round_objects], S[kind == 2].tolist()))
+    out = []
+    v = s = f = c = i3 = 0  # where each scene's vectors, scalars, fingers, contacts and 3D inertias start
+    for _, m, n, r, has_radius, vec, sca, *_ in rows:
+        k = len(sca) - n - r
+        r0 = 2 * m if dim == 2 else m
+        P = V[v : v + m]
+        shapes = tuple([next(round_) if x else None for x in has_radius]) if k > r0 else None
+        out.append(
+            dict(
+                dim=dim,
+                positions=P,
+                masses=S[s : s + m],
+                inertias=S[s + m : s + 2 * m].reshape(m, 1, 1) if dim == 2 else inertia3[i3 : i3 + m],
+                finger_objects=FO[f : f + n],
+                finger_points=V[v + m : v + m + n],
+                finger_normals=V[v + m + n + r : v + m + 2 * n + r],
+                finger_mu=S[s + k : s + k + n],
+                contact_objects=CO[c : c + r],
+                contact_points=V[v + m + n : v + m + n + r],
+                contact_normals=V[v + m + 2 * n + r : v + m + 2 * n + 2 * r],
+                contact_mu=S[s + k + n : s + k + n + r],
+                friction_edges=edges,
+                radii=S[s + r0 : s + k] if k - r0 == m else None,
+                shapes=shapes,
+            )
+        )
+        v, s, f, c, i3 = v + len(vec), s + len(sca), f + n, c + r, i3 + m
+    return out
+
+
+def plain_block(datas: list, fits: Callable[..., bool]) -> list[dict | None]:
+    """:func:`plain_fields` (with ``friction_edges``) for many scenes at once: the scenes of one dimension
+    and ``friction_edges`` are checked and turned into arrays together. None for a scene that is not in
+    the plain form or that a check refuses: the caller validates those one at a time, which names the field.
+    ``fits(dim, m, n, r, edges_per_contact)``: whether scenes of these sizes may be analysed at all."""
+    rows = [_row(d) for d in datas]
+    groups: dict[tuple, list[int]] = {}
+    for i, row in enumerate(rows):
+        if row is not None:
+            groups.setdefault(row[0], []).append(i)
+    out: list[dict | None] = [None] * len(datas)
+    for key, idx in groups.items():
+        for i, fields in zip(idx, _group_fields(key, [rows[i] for i in idx], fits)):
+            out[i] = fields
+    return out

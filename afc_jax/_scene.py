@@ -20,7 +20,7 @@ import jax
 import numpy as np
 from jaxtyping import ArrayLike, Bool, Float, Int
 
-from ._plain_scene import plain_fields
+from ._plain_scene import plain_block, plain_fields
 from ._pytree import pytree, static
 from ._auto_contacts import auto_contacts, scene_size
 from ._contacts import kinds_apart, model_sizes, program_shape
@@ -222,6 +222,29 @@ def scene_sizes(data: Any) -> tuple[int, int, int, int, int] | None:
     if not (isinstance(objects, list) and objects and isinstance(fingers, list) and isinstance(contacts, list)):
         return None
     return dim, (2 if dim == 2 else h), len(objects), len(fingers), len(contacts)
+
+
+def _fits(dim: int, m: int, n: int, r: int, h: int) -> bool:
+    return program_bytes(dim, m, n, r, h) <= MAX_SCENE_BYTES
+
+
+def plain_scenes(datas: list) -> list[Scene | None]:
+    """:func:`parse_scene` of many scenes at once where they are in the plain form (``_plain_scene.plain_block``:
+    the same Scenes, about 3x faster for a file of small scenes); None for each scene that must go through
+    :func:`parse_scene` alone (not the plain form, or refused: that names the field)."""
+    try:
+        block = plain_block(datas, _fits)
+    except Exception:  # noqa: BLE001 (a bug of the fast path: the scenes go the number-by-number way)
+        return [None] * len(datas)
+    out: list[Scene | None] = []
+    for fields in block:
+        if fields is None:
+            out.append(None)
+            continue
+        scene = object.__new__(Scene)  # the frozen dataclass's __init__ sets its 15 fields one by one (6 us)
+        scene.__dict__.update(fields)
+        out.append(scene)
+    return out
 
 
 def parse_scene(data: Any, base_dir: str | Path | None = None) -> Scene:

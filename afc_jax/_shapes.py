@@ -484,4 +484,21 @@ def round_shape(dim: int, centre, radius: float) -> Shape:
 
 
 _DEFAULTS = {f.name: f.default for f in fields(Shape) if f.default is not MISSING}
+_ROUND = {d: {**_DEFAULTS, "type": t, "dim": d, "kind": ROUND} for d, t in ((2, "disc"), (3, "sphere"))}
+
+
+def round_shapes(dim: int, centres: np.ndarray, radii: list[float]) -> list[Shape]:
+    """:func:`round_shape` of each row of ``centres`` (a float array, not copied: each shape's centre is a
+    view of it) with its radius: the same shapes, twice as fast."""
+    template, kind = _ROUND[dim], _ROUND[dim]["type"]
+    new, set_ = object.__new__, object.__setattr__
+    out = []
+    for centre, radius in zip(centres, radii):
+        attrs = template.copy()
+        attrs["centre"], attrs["spec"], attrs["radius"] = centre, {"type": kind, "radius": radius}, radius
+        attrs["measure"] = math.pi * radius * radius if dim == 2 else 4 / 3 * math.pi * radius**3
+        shape = new(Shape)
+        set_(shape, "__dict__", attrs)
+        out.append(shape)
+    return out
 

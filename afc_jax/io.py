@@ -6,10 +6,11 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 from collections.abc import Iterator
+from itertools import islice
 
 import orjson  # about twice as fast as the standard library on scene files
 
-from ._scene import Scene, SceneError, parse_scene, scene_sizes
+from ._scene import Scene, SceneError, parse_scene, plain_scenes, scene_sizes
 
 
 def dumps(obj) -> str:
@@ -108,8 +109,17 @@ def _read_text(path: str | Path) -> tuple[str, str, bool]:
         raise FileError(f"{path}: cannot read file: {e}") from e
 
 
+BLOCK = 256  # scenes validated together (``_scene.plain_scenes``: 20,000 scenes of three discs, 2-core AMD
+# VM, 50-55 us a scene against 90-100 us one by one; from 64 to 1024 scenes a block about the same)
 HELD_TEXT = 32 * 2**20  # a .jsonl file up to this size is decoded once (``SceneFile.sizes``), not twice
 _UNREAD = object()  # a line that is not JSON for orjson (``_parse`` reads it again and says why)
+
+
+def _decode(line: str):
+    try:
+        return orjson.loads(line)
+    except orjson.JSONDecodeError:
+        return _UNREAD
 
 
 class SceneFile:
@@ -141,10 +151,7 @@ class SceneFile:
             out = []  # of at most HELD_TEXT characters (they take about 5x its memory), else decoded again
             held = [] if len(self.text) <= HELD_TEXT else None
             for _, line in self._lines():
-                try:
-                    obj = orjson.loads(line)
-                except orjson.JSONDecodeError:
-                    obj = _UNREAD
+                obj = _decode(line)
                 out.append(None if obj is _UNREAD else scene_sizes(obj))
                 if held is not None:
                     held.append(obj)
@@ -156,18 +163,34 @@ class SceneFile:
             return []
 
     def records(self, *, keep_raw: bool = False) -> Iterator[Record]:
-        """A :class:`Record` per scene, in file order (see :func:`read_records`)."""
+        """A :class:`Record` per scene, in file order (see :func:`read_records`). The scenes are validated
+        :data:`BLOCK` at a time (``_scene.plain_scenes``), the rest one by one (``_parse``)."""
         if self.jsonl:
             held, self._decoded = self._decoded, None
-            for k, (lineno, line) in enumerate(self._lines()):
-                obj = None
+            lines = self._lines()
+            k = 0
+            while block := list(islice(lines, BLOCK)):
                 if held is not None:
-                    obj, held[k] = held[k], None  # let go of each decoded scene once it is validated
-                obj = None if obj is _UNREAD else obj
-                yield _parse(self.name, k, line, obj=obj, keep_raw=keep_raw, lineno=lineno, base=self.base)
+                    objs = held[k : k + len(block)]
+                    held[k : k + len(block)] = [None] * len(block)  # let go of the decoded scenes as they go
+                else:
+                    objs = [_decode(line) for _, line in block]
+                for (lineno, line), obj, scene in zip(block, objs, plain_scenes(objs)):
+                    if scene is not None:
+                        yield Record(self.name, k, scene=scene, raw=obj if keep_raw else None)
+                    else:
+                        obj = None if obj is _UNREAD else obj
+                        yield _parse(self.name, k, line, obj=obj, keep_raw=keep_raw, lineno=lineno, base=self.base)
+                    k += 1
             return
-        for k, item in enumerate(self._json_items()):
-            yield _parse(self.name, k, None, obj=item, keep_raw=keep_raw, base=self.base)
+        items = self._json_items()
+        for start in range(0, len(items), BLOCK):
+            objs = items[start : start + BLOCK]
+            for k, obj, scene in zip(range(start, start + len(objs)), objs, plain_scenes(objs)):
+                if scene is not None:
+                    yield Record(self.name, k, scene=scene, raw=obj if keep_raw else None)
+                else:
+                    yield _parse(self.name, k, None, obj=obj, keep_raw=keep_raw, base=self.base)
 
 
 def open_scene_file(path: str | Path) -> SceneFile:

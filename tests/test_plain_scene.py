@@ -1,5 +1,6 @@
-"""The fast path of validation (``afc_jax._plain_scene``) makes exactly the scene the number-by-number path
-makes, and lets nothing through that that path refuses."""
+"""The fast paths of validation (``afc_jax._plain_scene``: one scene, and a block of scenes at once as files
+are read) make exactly the scene the number-by-number path makes, and let nothing through that that path
+refuses."""
 
 import copy
 import dataclasses
@@ -12,6 +13,8 @@ import pytest
 import afc_jax._scene as scene_module
 from afc_jax import SceneError, generate as gen, parse_scene
 from afc_jax._plain_scene import plain_fields
+from afc_jax._scene import plain_scenes
+from afc_jax.io import read_records
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -171,3 +174,104 @@ def test_scene_wide_limits_go_to_the_careful_path():
         for f in t["fingers"] + t["object_contacts"]:
             f["point"][0] += shift
         assert same(either(t), careful(t))
+
+
+def in_blocks(datas: list, size: int) -> list:
+    """``plain_scenes`` of ``datas`` in blocks of ``size`` (None where a scene is left to ``parse_scene``)."""
+    return [x for i in range(0, len(datas), size) for x in plain_scenes(datas[i : i + size])]
+
+
+def test_block_path_makes_the_same_scenes():
+    scenes = valid_scenes()
+    want = [careful(d) for d in scenes]
+    for size in (1, 7, len(scenes)):
+        got = in_blocks(scenes, size)
+        assert all(g is None or same(g, w) for g, w in zip(got, want))
+        # every scene the one-scene fast path takes (2D and 3D, m = 1..4, with and without radii, int
+        # numbers, names, no fingers or contacts), whatever the others in its block
+        assert [g is not None for g in got] == [one_fast(d) for d in scenes]
+
+
+def one_fast(data) -> bool:
+    """Whether ``parse_scene`` takes its fast path for this scene."""
+    d = data.get("scene", data) if isinstance(data, dict) else data
+    if not (isinstance(d, dict) and type(d.get("dim")) is int and d["dim"] in (2, 3)):
+        return False
+    h = d.get("friction_edges", 8)
+    return type(h) is int and 3 <= h <= 64 and plain_fields(d, d["dim"]) is not None
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_block_path_refuses_what_the_careful_path_refuses(k):
+    """Each wrong value (or type, or missing field) in a block among good scenes: refused, and only it."""
+    rng = np.random.default_rng(k)
+    bases = [gen.paper_case(3), gen.random_scene(rng, 3, 3, 4), gen.random_scene(rng, 2, 2, 3), GOOD3_DIAG][k : k + 1]
+    good = [s for s in valid_scenes() if one_fast(s)]
+    bad = list(x for b in bases for x in mutations(b))
+    block = [x for i, t in enumerate(bad) for x in (t, good[i % len(good)])]  # a good scene after each
+    got = in_blocks(block, 64)
+    refused = 0
+    for data, scene in zip(block, got):
+        want = careful(data)
+        if isinstance(want, str):
+            assert scene is None, (data, want)
+            refused += 1
+        elif scene is not None:
+            assert same(scene, want), data
+    assert refused > 200
+    # the good scenes still went through the block, and every mutated scene the one-scene path takes too
+    assert all(g is not None for g in got[1::2])
+    assert [g is not None for g in got[0::2]] == [one_fast(t) for t in bad]
+
+
+def test_scene_wide_limits_in_a_block():
+    """The mass ratios and distances of ``test_scene_wide_limits_go_to_the_careful_path`` in one block."""
+    datas = []
+    for mass in (1e5, 4.9e5, 5.1e5, 9.99e5, 1e6, 1.0000001e6, 1e7):
+        s = copy.deepcopy(GOOD3_DIAG)
+        s["objects"][1]["mass"] = mass
+        datas.append(s)
+    for shift in (1e8, 1e9, 4e9, 6e9, 1e10, 2e10, 1e11):
+        t = copy.deepcopy(GOOD3_DIAG)
+        for o in t["objects"]:
+            o["position"][0] += shift
+        for f in t["fingers"] + t["object_contacts"]:
+            f["point"][0] += shift
+        datas.append(t)
+    got = plain_scenes(datas)
+    assert [g is not None for g in got] == [one_fast(d) for d in datas]
+    assert 0 < sum(g is not None for g in got) < len(datas)
+    assert all(g is None or same(g, careful(d)) for g, d in zip(got, datas))
+
+
+def test_a_file_read_in_blocks_names_each_bad_scene(tmp_path, monkeypatch):
+    """``read_records``: the good scenes of a file are the scenes ``parse_scene`` makes, each bad one gets
+    ``parse_scene``'s error; also where the block path fails altogether (a bug there costs speed only)."""
+    good = [s for s in valid_scenes() if one_fast(s)][:300]
+    lines = [json.dumps(s, default=float) for s in good]
+    lines[10] = lines[10].replace('"mass": ', '"mass": -', 1)
+    lines[200] = lines[200].replace('"mu": ', '"mu": "', 1).replace(', "', '", "', 1)  # broken JSON or a string
+    path = tmp_path / "scenes.jsonl"
+    path.write_text("\n".join(lines) + "\n")
+    want = [either(json.loads(line)) if _json(line) else None for line in lines]
+    for broken in (False, True):
+        if broken:
+            monkeypatch.setattr(scene_module, "plain_block", lambda *a: 1 / 0)
+        records = list(read_records(path))
+        assert len(records) == len(lines)
+        for k, (rec, w) in enumerate(zip(records, want)):
+            if isinstance(w, str):
+                assert rec.scene is None and rec.error == f"scene {k}: {w.removeprefix('SceneError: ')}"
+            elif w is None:
+                assert rec.scene is None and "malformed JSON" in rec.error
+            else:
+                assert rec.error is None and same(rec.scene, w)
+        assert records[10].error is not None and "mass" in records[10].error
+
+
+def _json(line: str) -> bool:
+    try:
+        json.loads(line)
+        return True
+    except json.JSONDecodeError:
+        return False
