@@ -29,6 +29,7 @@ from ._scene import (
     group,
     pack,
     parse_scene,
+    plain_scenes,
     program_bytes,
     solve_seconds,
     split_kinds,
@@ -535,7 +536,9 @@ def analyse(
     validated first and a bad one raises :class:`SceneError` naming its index and field), as JSON-ready
     dicts (see :func:`report`); ``distances`` adds each kind's distance to AFC and signed margin. ``threads``:
     batches solved side by side (default: the CPU cores, up to 8; 1 on an accelerator)."""
-    scenes = [_as_scene(s, k) for k, s in enumerate(scenes)]
+    scenes = list(scenes)
+    fast = iter(plain_scenes([s for s in scenes if not isinstance(s, Scene)]))  # dicts in the plain form
+    scenes = [s if isinstance(s, Scene) else next(fast) or _as_scene(s, k) for k, s in enumerate(scenes)]
     rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress, distances=distances,
                           threads=threads)  # fmt: skip
     return [report(s, r, details=details) for s, r in zip(scenes, rows)]
