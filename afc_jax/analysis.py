@@ -6,6 +6,8 @@ Scenes are grouped by bucketed shape (``_scene.group``), padded, and sent throug
 
 from __future__ import annotations
 
+import functools
+
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -461,20 +463,30 @@ def _finite(x: float) -> float | None:
 
 def necessary_conditions(scene: Scene, rank_DB: int, rank_DO: int) -> dict:
     """The paper's counting conditions, eqs (16)-(20), and the uniqueness condition (9)."""
-    m, n, r = scene.m, scene.n, scene.r
-    q, c, _ = model_sizes(scene.dim, scene.friction_edges)
-    if scene.dim == 2:
-        fk = {"bound": "n >= 2 (eq 17)", "holds": n >= 2}
-        sk = {"bound": f"n > (3m - 2r)/2 = {(3 * m - 2 * r) / 2:g} (eq 20)", "holds": 2 * n > 3 * m - 2 * r}
-    else:
-        fk = {"bound": "n >= 3 (eq 16)", "holds": n >= 3}
-        sk = {"bound": f"n > 2m - r = {2 * m - r} (eq 19)", "holds": n > 2 * m - r}
+    return _necessary(scene.dim, scene.friction_edges, scene.m, scene.n, scene.r, rank_DB, rank_DO)
+
+
+def _necessary(dim: int, h: int, m: int, n: int, r: int, rank_DB: int, rank_DO: int) -> dict:
+    (fk, fk_holds), (sk, sk_holds), (db, qm), (do, cr) = _bounds(dim, h, m, n, r)
     return {
-        "first_kind_fingers": fk,
-        "second_kind_rank_DB": {"bound": f"rank D_B = qm = {q * m} (eq 18)", "holds": rank_DB == q * m},
-        "second_kind_fingers": sk,
-        "unique_object_forces": {"bound": f"rank D_O = cr = {c * r} (eq 9)", "holds": rank_DO == c * r},
+        "first_kind_fingers": {"bound": fk, "holds": fk_holds},
+        "second_kind_rank_DB": {"bound": db, "holds": rank_DB == qm},
+        "second_kind_fingers": {"bound": sk, "holds": sk_holds},
+        "unique_object_forces": {"bound": do, "holds": rank_DO == cr},
     }
+
+
+@functools.lru_cache(maxsize=4096)
+def _bounds(dim: int, h: int, m: int, n: int, r: int) -> tuple:
+    """What :func:`necessary_conditions` says for a scene's sizes, formatted once per size."""
+    q, c, _ = model_sizes(dim, h)
+    if dim == 2:
+        fk = ("n >= 2 (eq 17)", n >= 2)
+        sk = (f"n > (3m - 2r)/2 = {(3 * m - 2 * r) / 2:g} (eq 20)", 2 * n > 3 * m - 2 * r)
+    else:
+        fk = ("n >= 3 (eq 16)", n >= 3)
+        sk = (f"n > 2m - r = {2 * m - r} (eq 19)", n > 2 * m - r)
+    return fk, sk, (f"rank D_B = qm = {q * m} (eq 18)", q * m), (f"rank D_O = cr = {c * r} (eq 9)", c * r)
 
 
 def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
@@ -499,16 +511,17 @@ def report(scene: Scene, row: dict, *, details: bool = False) -> dict:
             part["margin"] = (part["quality_unitless"] if part["holds"] else -part["distance"]) if decided else None
         first["distance_per_object"] = row["distance_first_per_object"]
     rank_DB, rank_DO = row["rank_DB"], row["rank_DO"]
+    dim, m, n, r = scene.dim, scene.m, scene.n, scene.r
     out = {
-        "dim": scene.dim,
-        "m": scene.m,
-        "n": scene.n,
-        "r": scene.r,
+        "dim": dim,
+        "m": m,
+        "n": n,
+        "r": r,
         "first_kind": first,
         "second_kind": second,
         "rank_DB": rank_DB,
         "rank_DO": rank_DO,
-        "necessary": necessary_conditions(scene, rank_DB, rank_DO),
+        "necessary": _necessary(dim, scene.friction_edges, m, n, r, rank_DB, rank_DO),
     }
     if row["undecided"]:
         codes = {c for zs in row["status_first"] for c in zs} | set(row["status_second"])
