@@ -14,9 +14,10 @@ stacked 3D boxes, four fingers at random ray directions, 20,000 random placement
 For each row: the whole ``afc-jax`` process (import, parsing, compilation, solve, output; Python's bytecode
 cache on, as in a user's installation) timed cold (empty compilation cache) and warm (the cache the cold run
 filled; the median of three runs); the HiGHS loop (tests/highs_oracle.py, numpy matrices and one
-``linprog(method="highs")`` call per program, every program of a scene) on a seeded subsample; ratios per
-scene, the engine's programs per second, verdict agreement on the subsample, and the flops a scene needs
-(tableau entries x pivots x 2) against the time it took. Writes ``results/workloads/workloads.json`` and
+``linprog(method="highs")`` call per program, every program of a scene) on a seeded subsample, timed in
+three parts, each after one of the warm runs; ratios per scene, the engine's programs per second, verdict
+agreement on the subsample, and the flops a scene needs (tableau entries x pivots x 2) against the time it
+took. Writes ``results/workloads/workloads.json`` and
 ``results/workloads/README.md``.
 """
 
@@ -142,6 +143,32 @@ def flops_per_scene(s: dict) -> float:
     return 2 * q * (m * (R1 + 1) * (N + 2 * q + R1) * R1 + (R2 + 1) * (N + 2 * q + R2) * R2) * 2
 
 
+class Highs:
+    """The HiGHS loop on a seeded subsample of ``scenes``, timed in ``WARM_RUNS`` parts, each right after
+    one warm afc-jax run (:meth:`run_part`), so that both are timed over the same minutes of a machine whose
+    speed drifts (on the 2-core VM of ``results/`` the loop's rate moved by up to 1.7x between runs of this
+    script minutes apart)."""
+
+    def __init__(self, scenes: list[dict], baseline: int):
+        self.scenes = scenes
+        self.pick = np.random.default_rng(5).choice(len(scenes), min(baseline, len(scenes)), replace=False)
+        self.parts = np.array_split(np.arange(len(self.pick)), WARM_RUNS)
+        self.ref: dict[int, dict] = {}
+        self.seconds = 0.0
+
+    def run_part(self, k: int) -> None:
+        t0 = time.perf_counter()
+        for j in self.parts[k]:
+            self.ref[int(j)] = oracle(self.scenes[self.pick[j]], all_values=True)
+        self.seconds += time.perf_counter() - t0
+
+    def answers(self) -> list[dict]:
+        return [self.ref[j] for j in range(len(self.pick))]
+
+    def rate(self) -> float:
+        return len(self.pick) / self.seconds
+
+
 def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
     sizes = {
         "line3_check": 20000,
@@ -164,10 +191,12 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
         path.write_text("".join(json.dumps(s) + "\n" for s in scenes))
         cmd = ["afc-jax", "check", "--json", "--quiet", "--no-distance", str(path)]  # verdicts and Q, as HiGHS
         cold = run(cmd, cache)
+        highs = Highs(scenes, baseline)
         times = []
-        for _ in range(WARM_RUNS):
+        for k in range(WARM_RUNS):
             with open(work / "out.jsonl", "w") as f:
                 times.append(run(cmd, cache, stdout=f))
+            highs.run_part(k)
         warm = float(np.median(times))
         ours = [json.loads(x) for x in (work / "out.jsonl").read_text().splitlines()]
         keys = [(r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]) for r in ours]
@@ -186,21 +215,20 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
             times.append(run(cmd, cache))
             summary = json.loads((out / "sweep.json").read_text())
             solves.append(summary["seconds_this_run"])
+            if k == 0:  # the sampled placements, which the HiGHS loop solves
+                recs = [json.loads(x) for x in (work / "warm0" / "samples.jsonl").read_text().splitlines()]
+                scenes = [r["scene"] for r in recs]
+                keys = [(r["first_kind"], r["per_object"], r["second_kind"]) for r in recs]
+                highs = Highs(scenes, baseline)
+            highs.run_part(k)
         warm, solve_s = float(np.median(times)), float(np.median(solves))
         count = summary["placements"]
-        recs = [json.loads(x) for x in (work / "warm0" / "samples.jsonl").read_text().splitlines()]
-        scenes = [r["scene"] for r in recs]
-        keys = [(r["first_kind"], r["per_object"], r["second_kind"]) for r in recs]
-    rng = np.random.default_rng(5)
-    pick = rng.choice(len(scenes), min(baseline, len(scenes)), replace=False)
-    t0 = time.perf_counter()
-    ref = [oracle(scenes[k], all_values=True) for k in pick]
-    t_highs = time.perf_counter() - t0
+    pick, ref = highs.pick, highs.answers()
     agree = sum(
         (o["first_kind"], tuple(o["per_object"]), o["second_kind"]) == (keys[k][0], tuple(keys[k][1]), keys[k][2])
         for o, k in zip(ref, pick)
     )
-    highs_rate = len(pick) / t_highs
+    highs_rate = highs.rate()
     programs = float(np.mean([2 * (3 if s["dim"] == 2 else 6) * (len(s["objects"]) + 1) for s in scenes]))
     flops = float(np.mean([flops_per_scene(s) for s in scenes]))
     row = {
@@ -253,7 +281,7 @@ def main(argv=None) -> int:
         "",
         f"Machine: {result['machine']}. Command: `{result['command']}`.",
         "Whole `afc-jax` process, warm compilation cache (median of three runs; cold in brackets); the HiGHS "
-        "loop in the same run.",
+        "loop in the same run, timed in three parts, one after each warm run.",
         "",
         "| workload | scenes | afc-jax scenes/s | HiGHS scenes/s | ratio warm (cold) | programs/s | agreement | "
         "GFLOP/s implied |",
