@@ -230,8 +230,8 @@ def _fits(dim: int, m: int, n: int, r: int, h: int) -> bool:
 
 def plain_scenes(datas: list) -> list[Scene | None]:
     """:func:`parse_scene` of many scenes at once where they are in the plain form (``_plain_scene.plain_block``:
-    the same Scenes, about 3x faster for a file of small scenes); None for each scene that must go through
-    :func:`parse_scene` alone (not the plain form, or refused: that names the field)."""
+    the same Scenes, about twice as fast for a file of small scenes); None for each scene that must go
+    through :func:`parse_scene` alone (not the plain form, or refused: that names the field)."""
     try:
         block = plain_block(datas, _fits)
     except Exception:  # noqa: BLE001 (a bug of the fast path: the scenes go the number-by-number way)

@@ -7,7 +7,6 @@ Scenes are grouped by bucketed shape (``_scene.group``), padded, and sent throug
 from __future__ import annotations
 
 import functools
-
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor

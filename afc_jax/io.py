@@ -110,7 +110,7 @@ def _read_text(path: str | Path) -> tuple[str, str, bool]:
 
 
 BLOCK = 256  # scenes validated together (``_scene.plain_scenes``: 20,000 scenes of three discs, 2-core AMD
-# VM, 50-55 us a scene against 90-100 us one by one; from 64 to 1024 scenes a block about the same)
+# VM, 39-53 us a scene against 88-103 us one by one; from 64 to 1024 scenes a block about the same)
 HELD_TEXT = 32 * 2**20  # a .jsonl file up to this size is decoded once (``SceneFile.sizes``), not twice
 _UNREAD = object()  # a line that is not JSON for orjson (``_parse`` reads it again and says why)
 
