@@ -12,7 +12,7 @@ three discs in a list (2-core AMD VM, one thread): 100-110 us a scene against 13
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from itertools import chain
 from operator import itemgetter
 
@@ -47,10 +47,10 @@ def _columns(items: list, allowed: frozenset, get: itemgetter) -> list | None:
         return None
 
 
-def _fields(data: dict, dim: int) -> dict | None:
-    """The arrays of :class:`_scene.Scene` for a dict scene whose ``dim`` (2 or 3) is already checked, or None
-    (not the plain form, or something the number-by-number path must name)."""
-    objects = data["objects"]
+def _items(data: dict) -> tuple | None:
+    """``(objects, object columns, finger columns, contact columns)`` of a dict scene (``_columns``), or
+    None where the objects, fingers or object contacts are not in the plain form."""
+    objects = data.get("objects")
     fingers = data.get("fingers", [])
     contacts = data.get("object_contacts", [])
     if type(objects) is not list or not objects or type(fingers) is not list or type(contacts) is not list:
@@ -60,9 +60,18 @@ def _fields(data: dict, dim: int) -> dict | None:
     c_cols = _columns(contacts, CONTACT_KEYS, _contact)
     if o_cols is None or f_cols is None or c_cols is None:
         return None
-    (pos, mass, iner), (fo, fp, fn, fm), (pairs, cp, cn, cm) = o_cols, f_cols, c_cols
+    return objects, o_cols, f_cols, c_cols
+
+
+def _fields(data: dict, dim: int) -> dict | None:
+    """The arrays of :class:`_scene.Scene` for a dict scene whose ``dim`` (2 or 3) is already checked, or None
+    (not the plain form, or something the number-by-number path must name)."""
+    items = _items(data)
+    if items is None:
+        return None
+    objects, (pos, mass, iner), (fo, fp, fn, fm), (pairs, cp, cn, cm) = items
     radius = [o["radius"] for o in objects if "radius" in o]
-    m, n, r = len(objects), len(fingers), len(contacts)
+    m, n, r = len(objects), len(fo), len(pairs)
     # every vector (a diagonal inertia in 3D; a full matrix is checked for symmetry by the other path) and
     # every scalar, each in one list: one type test, one range test and one array for all of them
     vectors = pos + fp + cp + fn + cn + (iner if dim == 3 else ())
@@ -158,37 +167,30 @@ def _row(data) -> tuple | None:
     dim, h = data.get("dim"), data.get("friction_edges", 8)
     if type(dim) is not int or dim not in (2, 3) or type(h) is not int or not 3 <= h <= 64:
         return None
-    objects = data.get("objects")
-    fingers = data.get("fingers", [])
-    contacts = data.get("object_contacts", [])
-    if type(objects) is not list or not objects or type(fingers) is not list or type(contacts) is not list:
+    items = _items(data)
+    if items is None:
         return None
-    o_cols = _columns(objects, OBJECT_KEYS, _object)
-    f_cols = _columns(fingers, FINGER_KEYS, _finger)
-    c_cols = _columns(contacts, CONTACT_KEYS, _contact)
-    if o_cols is None or f_cols is None or c_cols is None:
-        return None
-    (pos, mass, iner), (fo, fp, fn, fm), (pairs, cp, cn, cm) = o_cols, f_cols, c_cols
+    objects, (pos, mass, iner), (fo, fp, fn, fm), (pairs, cp, cn, cm) = items
     has_radius = tuple(["radius" in o for o in objects])
     radius = tuple([o["radius"] for o in objects if "radius" in o]) if True in has_radius else ()
     vectors = pos + fp + cp + fn + cn + (iner if dim == 3 else ())
     scalars = mass + (iner if dim == 2 else ()) + radius + fm + cm
-    return (dim, h), len(objects), len(fingers), len(contacts), has_radius, vectors, scalars, fo, pairs
+    return (dim, h), len(objects), len(fo), len(pairs), has_radius, vectors, scalars, fo, pairs
 
 
 _LIST = frozenset((list,))
 
 
-def _types_ok(row: tuple, dim: int) -> bool:
-    """One scene's part of the block's type tests (each vector a list of ``dim`` numbers, each object
-    pair a list of two integers)."""
-    vec, sca, fo, pairs = row[5:9]
+def _typed(vectors: Sequence, scalars: Sequence, fo: Sequence, pairs: Sequence, dim: int) -> bool:
+    """The type tests of a block (or of one scene): each vector a list of ``dim`` numbers, each scalar a
+    number, each finger's object an integer and each object pair a list of two integers."""
     return (
-        set(map(type, vec)) <= _LIST
-        and set(map(len, vec)) == {dim}
-        and set(map(type, chain.from_iterable(vec))) <= _NUMBERS
-        and set(map(type, sca)) <= _NUMBERS
-        and (not pairs or (set(map(type, pairs)) <= _LIST and set(map(len, pairs)) == {2}))
+        set(map(type, vectors)) <= _LIST
+        and set(map(len, vectors)) <= {dim}
+        and set(map(type, chain.from_iterable(vectors))) <= _NUMBERS
+        and set(map(type, scalars)) <= _NUMBERS
+        and set(map(type, pairs)) <= _LIST
+        and set(map(len, pairs)) <= {2}
         and set(map(type, chain(fo, *pairs))) <= _INT
     )
 
@@ -222,16 +224,8 @@ def _group_fields(key: tuple, rows: list[tuple], fits: Callable[..., bool]) -> l
     scalars = list(chain.from_iterable([x[6] for x in rows]))
     fo = list(chain.from_iterable([x[7] for x in rows]))
     pairs = list(chain.from_iterable([x[8] for x in rows]))
-    typed = (
-        set(map(type, vectors)) <= _LIST
-        and set(map(len, vectors)) == {dim}
-        and set(map(type, chain.from_iterable(vectors))) <= _NUMBERS
-        and set(map(type, scalars)) <= _NUMBERS
-        and (not pairs or (set(map(type, pairs)) <= _LIST and set(map(len, pairs)) == {2}))
-        and set(map(type, chain(fo, *pairs))) <= _INT
-    )
-    if not (typed and all(fit.values())):
-        return _those(key, rows, [fit[x[1:4]] and _types_ok(x, dim) for x in rows], fits)
+    if not (_typed(vectors, scalars, fo, pairs, dim) and all(fit.values())):
+        return _those(key, rows, [fit[x[1:4]] and _typed(*x[5:9], dim) for x in rows], fits)
     try:
         V = np.array(vectors, float).reshape(-1, dim)
         S = np.array(scalars, float)

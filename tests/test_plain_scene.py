@@ -162,18 +162,25 @@ GOOD3_DIAG = {
 
 def test_scene_wide_limits_go_to_the_careful_path():
     """Mass ratios, distances from the origin and sizes near the limits: the same answer either way."""
-    s = copy.deepcopy(GOOD3_DIAG)
-    for mass in (1e5, 4.9e5, 5.1e5, 9.99e5, 1e6, 1.0000001e6, 1e7):
-        s["objects"][1]["mass"] = mass
+    for s in near_the_limits():
         assert same(either(s), careful(s))
-    s = copy.deepcopy(GOOD3_DIAG)
+
+
+def near_the_limits() -> list[dict]:
+    """GOOD3_DIAG with a second object 1e5 to 1e7 times heavier, and moved 1e8 to 1e11 from the origin."""
+    out = []
+    for mass in (1e5, 4.9e5, 5.1e5, 9.99e5, 1e6, 1.0000001e6, 1e7):
+        s = copy.deepcopy(GOOD3_DIAG)
+        s["objects"][1]["mass"] = mass
+        out.append(s)
     for shift in (1e8, 1e9, 4e9, 6e9, 1e10, 2e10, 1e11):
-        t = copy.deepcopy(s)
+        t = copy.deepcopy(GOOD3_DIAG)
         for o in t["objects"]:
             o["position"][0] += shift
         for f in t["fingers"] + t["object_contacts"]:
             f["point"][0] += shift
-        assert same(either(t), careful(t))
+        out.append(t)
+    return out
 
 
 def in_blocks(datas: list, size: int) -> list:
@@ -226,18 +233,7 @@ def test_block_path_refuses_what_the_careful_path_refuses(k):
 
 def test_scene_wide_limits_in_a_block():
     """The mass ratios and distances of ``test_scene_wide_limits_go_to_the_careful_path`` in one block."""
-    datas = []
-    for mass in (1e5, 4.9e5, 5.1e5, 9.99e5, 1e6, 1.0000001e6, 1e7):
-        s = copy.deepcopy(GOOD3_DIAG)
-        s["objects"][1]["mass"] = mass
-        datas.append(s)
-    for shift in (1e8, 1e9, 4e9, 6e9, 1e10, 2e10, 1e11):
-        t = copy.deepcopy(GOOD3_DIAG)
-        for o in t["objects"]:
-            o["position"][0] += shift
-        for f in t["fingers"] + t["object_contacts"]:
-            f["point"][0] += shift
-        datas.append(t)
+    datas = near_the_limits()
     got = plain_scenes(datas)
     assert [g is not None for g in got] == [one_fast(d) for d in datas]
     assert 0 < sum(g is not None for g in got) < len(datas)
