@@ -235,7 +235,7 @@ def _group_fields(key: tuple, rows: list[tuple], fits: Callable[..., bool]) -> l
         return _those(key, rows, [_arrays_ok(x) for x in rows], fits)
     # per scene: its vectors [positions m, finger points n, contact points r, finger normals n, contact
     # normals r, 3D inertias m] and scalars [masses m, 2D inertias m, radii, finger mu n, contact mu r];
-    # ``part`` and ``kind`` say which each vector and scalar is, ``owner`` which scene it belongs to
+    # ``part`` and ``kind`` say which each vector and scalar is; ``np.repeat(scene, ...)`` whose it is
     B = len(rows)
     M, Nf, R = (np.array([x[j] for x in rows], np.int64) for j in (1, 2, 3))
     Kr = np.array([sum(x[4]) for x in rows], np.int64)  # radii
