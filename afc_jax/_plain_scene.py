@@ -7,6 +7,11 @@ It only ever accepts: anything it does not recognise, or that fails a check, ret
 it accepts it turns into exactly the arrays that the number-by-number path makes (``tests/test_plain_scene.py``
 compares them bit for bit, and checks that it refuses what that path refuses). Validating 20,000 scenes of
 three discs in a list (2-core AMD VM, one thread): 100-110 us a scene against 130-140 us.
+
+Two forms of it: :func:`plain_fields` for one scene (``parse_scene``), and :func:`plain_block` for many
+at once (a file's scenes, ``afc_jax.analyse``'s dicts), which makes the same tests with numpy across all
+their numbers (39-53 against 88-103 us a scene for those 20,000 scenes; for one scene alone it costs about
+3.5x ``plain_fields``, so that stays).
 """
 
 from __future__ import annotations

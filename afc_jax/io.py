@@ -165,32 +165,33 @@ class SceneFile:
     def records(self, *, keep_raw: bool = False) -> Iterator[Record]:
         """A :class:`Record` per scene, in file order (see :func:`read_records`). The scenes are validated
         :data:`BLOCK` at a time (``_scene.plain_scenes``), the rest one by one (``_parse``)."""
-        if self.jsonl:
-            held, self._decoded = self._decoded, None
-            lines = self._lines()
-            k = 0
-            while block := list(islice(lines, BLOCK)):
-                if held is not None:
-                    objs = held[k : k + len(block)]
-                    held[k : k + len(block)] = [None] * len(block)  # let go of the decoded scenes as they go
-                else:
-                    objs = [_decode(line) for _, line in block]
-                for (lineno, line), obj, scene in zip(block, objs, plain_scenes(objs)):
-                    if scene is not None:
-                        yield Record(self.name, k, scene=scene, raw=obj if keep_raw else None)
-                    else:
-                        obj = None if obj is _UNREAD else obj
-                        yield _parse(self.name, k, line, obj=obj, keep_raw=keep_raw, lineno=lineno, base=self.base)
-                    k += 1
+        if not self.jsonl:
+            items = self._json_items()
+            for start in range(0, len(items), BLOCK):
+                yield from self._block(start, items[start : start + BLOCK], None, keep_raw)
             return
-        items = self._json_items()
-        for start in range(0, len(items), BLOCK):
-            objs = items[start : start + BLOCK]
-            for k, obj, scene in zip(range(start, start + len(objs)), objs, plain_scenes(objs)):
-                if scene is not None:
-                    yield Record(self.name, k, scene=scene, raw=obj if keep_raw else None)
-                else:
-                    yield _parse(self.name, k, None, obj=obj, keep_raw=keep_raw, base=self.base)
+        held, self._decoded = self._decoded, None
+        lines = self._lines()
+        k = 0
+        while block := list(islice(lines, BLOCK)):
+            if held is not None:
+                objs = held[k : k + len(block)]
+                held[k : k + len(block)] = [None] * len(block)  # let go of the decoded scenes as they go
+            else:
+                objs = [_decode(line) for _, line in block]
+            yield from self._block(k, objs, block, keep_raw)
+            k += len(block)
+
+    def _block(self, start: int, objs: list, lines: list | None, keep_raw: bool) -> Iterator[Record]:
+        """The records of scenes ``start, start + 1, ...`` decoded as ``objs`` (from ``lines``, ``(lineno,
+        text)`` each, of a .jsonl file; None for a .json file's items)."""
+        for j, (obj, scene) in enumerate(zip(objs, plain_scenes(objs))):
+            if scene is not None:
+                yield Record(self.name, start + j, scene=scene, raw=obj if keep_raw else None)
+                continue
+            lineno, line = lines[j] if lines is not None else (1, None)
+            obj = None if obj is _UNREAD else obj
+            yield _parse(self.name, start + j, line, obj=obj, keep_raw=keep_raw, lineno=lineno, base=self.base)
 
 
 def open_scene_file(path: str | Path) -> SceneFile:
