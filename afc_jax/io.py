@@ -57,11 +57,16 @@ def _base_dir(file: str) -> Path | None:
     return Path(file).parent if file != "<stdin>" else None
 
 
+_UNREAD = object()  # a line that is not JSON for orjson (``_parse`` reads it again and says why)
+
+
 def _parse(
-    file: str, index: int, text: str | None, obj=None, keep_raw=False, lineno: int = 1, base: Path | None = None
+    file: str, index: int, text: str | None, obj=_UNREAD, keep_raw=False, lineno: int = 1, base: Path | None = None
 ) -> Record:
+    """The record of one scene: ``obj`` as decoded (JSON ``null`` is None), or ``_UNREAD`` to decode
+    ``text`` here (and say where it is not JSON)."""
     try:
-        if obj is None:
+        if obj is _UNREAD:
             obj = orjson.loads(text)
     except orjson.JSONDecodeError:
         try:  # the standard library reads what orjson refuses (1e999 as inf: then validation names it)
@@ -112,7 +117,6 @@ def _read_text(path: str | Path) -> tuple[str, str, bool]:
 BLOCK = 256  # scenes validated together (``_scene.plain_scenes``: 20,000 scenes of three discs, 2-core AMD
 # VM, 39-53 us a scene against 88-103 us one by one; from 64 to 1024 scenes a block about the same)
 HELD_TEXT = 32 * 2**20  # a .jsonl file up to this size is decoded once (``SceneFile.sizes``), not twice
-_UNREAD = object()  # a line that is not JSON for orjson (``_parse`` reads it again and says why)
 
 
 def _decode(line: str):
@@ -190,7 +194,6 @@ class SceneFile:
                 yield Record(self.name, start + j, scene=scene, raw=obj if keep_raw else None)
                 continue
             lineno, line = lines[j] if lines is not None else (1, None)
-            obj = None if obj is _UNREAD else obj
             yield _parse(self.name, start + j, line, obj=obj, keep_raw=keep_raw, lineno=lineno, base=self.base)
 
 

@@ -111,6 +111,22 @@ def test_batch_reports_bad_scenes_and_answers_the_rest(tmp_path, capsys):
     assert all(o["file"] == str(f) for o in out)
 
 
+@pytest.mark.parametrize("suffix", [".json", ".jsonl"])
+def test_null_and_other_values_in_a_file_are_reported_and_the_rest_answered(tmp_path, capsys, suffix):
+    """A ``null`` (or a number, string or list) where a scene should be: its record names it, the scenes
+    around it are answered (a ``.json`` list's ``null`` crashed the reader before)."""
+    items = [GOOD2, None, 3, "scene", [], GOOD3]
+    f = tmp_path / f"batch{suffix}"
+    f.write_text(json.dumps(items) if suffix == ".json" else "\n".join(map(json.dumps, items)) + "\n")
+    rc = main(["check", "--json", "--no-distance", str(f)])
+    out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert rc == 1 and [o["index"] for o in out] == [0, 1, 2, 3, 4, 5]
+    assert "first_kind" in out[0] and "first_kind" in out[5]
+    for k, shown in ((1, "None"), (2, "3"), (3, "'scene'"), (4, "[]")):
+        assert out[k]["error"].startswith(f"scene {k}: ") and "must be a JSON object" in out[k]["error"], out[k]
+        assert shown in out[k]["error"]
+
+
 def test_unreadable_file_exit_2(tmp_path, capsys):
     good = tmp_path / "good.json"
     good.write_text(json.dumps(GOOD2))
