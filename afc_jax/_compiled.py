@@ -31,6 +31,7 @@ The public jitted functions (:func:`afc_jax.analyse_batch`, :func:`afc_jax.quali
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import hashlib
@@ -53,7 +54,46 @@ MAX_PROGRAMS = 16
 """Compiled shapes kept by all :class:`ShapeCache` jobs together (about 16,000-30,000 mappings on the CPU backend)."""
 
 _lock = threading.Lock()
-_compile_lock = threading.Lock()
+
+
+class _Gate:
+    """Compilation runs alone (with jax 0.10, two at once crashed test processes: ``_config.map_in_threads``);
+    loads of stored executables (``ShapeCache.loader``, deserialisation only: no tracing, lowering or
+    persistent cache) may overlap each other, and release the GIL."""
+
+    def __init__(self):
+        self._cond = threading.Condition()
+        self._loads = 0
+        self._compiling = False
+
+    @contextlib.contextmanager
+    def load(self):
+        with self._cond:
+            while self._compiling:
+                self._cond.wait()
+            self._loads += 1
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._loads -= 1
+                self._cond.notify_all()
+
+    @contextlib.contextmanager
+    def compile(self):
+        with self._cond:
+            while self._compiling or self._loads:
+                self._cond.wait()
+            self._compiling = True
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._compiling = False
+                self._cond.notify_all()
+
+
+_gate = _Gate()
 _programs: OrderedDict = OrderedDict()
 _pending: dict = {}  # key -> threading.Event: shapes a background thread (``load_in_background``) will load
 _store: Path | None = None
@@ -401,7 +441,7 @@ class ShapeCache:
             return None
 
         def load() -> bool:
-            with _compile_lock:
+            with _gate.load():
                 with _lock:
                     if key in _programs:
                         return True
@@ -453,7 +493,7 @@ class ShapeCache:
             with _lock:
                 entry = _programs.get(key)
         if entry is None:
-            with _compile_lock:  # never two compilations at once (see ``_config.map_in_threads``)
+            with _gate.compile():  # never two compilations at once, nor one beside a load (``_Gate``)
                 with _lock:
                     entry = _programs.get(key)
                 if entry is None:
@@ -470,6 +510,12 @@ class ShapeCache:
         jitted = jax.jit(functools.partial(self.fn, **static))
         compiled = jitted.lower(*jax.tree.unflatten(tree, leaves)).compile()  # here, not at the first run
         return lambda leaves: compiled(*jax.tree.unflatten(tree, leaves))
+
+
+def held_or_pending(key) -> bool:
+    """Whether a shape's program is held, or a background load of it is queued (``load_in_background``)."""
+    with _lock:
+        return key in _programs or key in _pending
 
 
 def load_in_background(loads: list[Callable[[], bool]], name: str = "afc-jax-preload") -> threading.Thread:

@@ -17,7 +17,7 @@ import jax
 import numpy as np
 
 from ._afc import AFCResult, analyse_batch_impl
-from ._compiled import ShapeCache, load_in_background, store as _compiled_store
+from ._compiled import ShapeCache, held_or_pending, load_in_background, store as _compiled_store
 from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
 from ._contacts import model_sizes
@@ -52,11 +52,11 @@ _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_pe
 BATCH_BYTES = 2**29  # memory of the programs of one batch, about (a huge scene is solved alone)
 
 
-def _chunk_size(n: int, chunk_scenes: int, per_scene_bytes: int = 0) -> int:
-    """Batch size for a group of n scenes: a power of two up to ``chunk_scenes`` (few shapes, little
-    padding), and small enough that the batch's programs fit in BATCH_BYTES."""
+def _chunk_size(n: int, chunk_scenes: int, per_scene_bytes: int = 0, smallest: int = 16) -> int:
+    """Batch size for a group of n scenes: a power of two from ``smallest`` up to ``chunk_scenes`` (few
+    shapes, little padding), and small enough that the batch's programs fit in BATCH_BYTES."""
     cap = max(1, min(chunk_scenes, BATCH_BYTES // max(per_scene_bytes, 1)))
-    b = 16 if cap >= 16 else 1
+    b = smallest if cap >= smallest else 1
     while b < n and b < cap:
         b *= 2
     return min(b, cap)
@@ -75,13 +75,15 @@ class _Sizes(NamedTuple):
     r: int
 
 
-def _plan(scenes: Sequence, threads: int, chunk_scenes: int) -> list[tuple[tuple, list[int], int, bool]]:
+def _plan(
+    scenes: Sequence, threads: int, chunk_scenes: int, smallest: int = 16
+) -> list[tuple[tuple, list[int], int, bool]]:
     """``(key, part, size, split)`` per chunk of ``scenes`` (anything with dim, edges_per_contact, m, n, r):
     grouped by padded shape ``key`` (``_scene.group``), each group in chunks of one ``size`` (``part``: the
     positions of the chunk's scenes, at most ``size``), so that each shape is traced and compiled once: a
-    power of two for small groups (few sizes across calls), else equal chunks, a multiple of the threads in
-    number and of 16 scenes in size. ``split``: whether the group solves its two kinds apart
-    (``_scene.split_kinds``)."""
+    power of two from ``smallest`` for small groups (few sizes across calls), else equal chunks, a multiple
+    of the threads in number and of 16 scenes in size. ``split``: whether the group solves its two kinds
+    apart (``_scene.split_kinds``)."""
     out = []
     groups = group(scenes)
     # the most work first: its chunks keep both cores busy while the next shapes are loaded or compiled
@@ -94,7 +96,7 @@ def _plan(scenes: Sequence, threads: int, chunk_scenes: int) -> list[tuple[tuple
         n, cap = len(members), max(1, min(chunk_scenes, BATCH_BYTES // max(per, 1)))
         if n < 512:  # one chunk (a power of two) unless memory says otherwise, then chunks of one
             # size: a second shape to compile would cost more than the second thread saves
-            step = _chunk_size(n, chunk_scenes, per)
+            step = _chunk_size(n, chunk_scenes, per, smallest)
         else:
             k = threads * -(-(-(-n // cap)) // threads)  # a multiple of the threads
             step = min(cap, -(-(-(-n // k)) // 16) * 16)
@@ -184,7 +186,7 @@ class Analyser:
         self.chunk_scenes = chunk_scenes
         self.progress = progress
         self.scenes: list[Scene] = []
-        self._preload: threading.Thread | None = None
+        self._preloads: list[threading.Thread] = []
         # the first pass's chunk shape of each scene, ``(key, size, split)``: the distances solve the failing
         # scenes at these shapes, whose executables start loading as soon as a chunk shows a failing scene
         self._shape_of: dict[int, tuple] = {}
@@ -233,10 +235,13 @@ class Analyser:
         future = self._pool.submit(_solve_if_held, batch, kw, self._solving)
         self._started.append((part, (key, size, split), future))
 
-    def _batches(self, idx: list[int], record: bool = False):
-        """``(part, batch, split)`` for ``scenes[idx]``, in the chunks of :func:`_plan` (each chunk's last
-        slots padded with its first scene: one shape per group). ``record``: keep each scene's chunk shape."""
-        for key, part, size, split in _plan([self.scenes[k] for k in idx], self.threads, self.chunk_scenes):
+    def _batches(self, idx: list[int], plan: list | None = None, record: bool = False):
+        """``(part, batch, split)`` for ``scenes[idx]``, in the chunks of their :func:`_plan` (made here unless
+        given; each chunk's last slots padded with its first scene: one shape per group). ``record``: keep
+        each scene's chunk shape."""
+        if plan is None:
+            plan = _plan([self.scenes[k] for k in idx], self.threads, self.chunk_scenes)
+        for key, part, size, split in plan:
             part = [idx[j] for j in part]
             if record:
                 for k in part:
@@ -271,16 +276,17 @@ class Analyser:
         load = _distance_job.loader(blank, _needed_directions([], [], blank), careful=False, split_kinds=split)
         self._distance_loads[shape] = None if load is None else load_in_background([load], "afc-jax-preload-distance")
 
-    def anticipate(self, sizes: Sequence[tuple | None]) -> threading.Thread | None:
-        """Start loading, in a background thread, the stored executables of the shapes that scenes of
-        these ``(dim, edges_per_contact, m, n, r)`` sizes will need (None: not known before the scene is
-        validated), so that the loads (0.3-0.8 s a shape) overlap the reading and validation that follows
-        (a load releases the GIL). Nothing is traced or compiled: a shape without a stored executable, or
-        one not needed after all (a scene that turns out to be invalid can change the chunks), costs at most
-        a load. For the CLI, which knows every scene's sizes from its JSON before validating them."""
+    def anticipate(self, sizes: Sequence[tuple | None]) -> list[threading.Thread]:
+        """Start loading, in background threads (two where the analysis has two or more), the stored
+        executables of the shapes that scenes of these ``(dim, edges_per_contact, m, n, r)`` sizes will need
+        (None: not known before the scene is validated), so that the loads (0.25-1 s a shape) overlap each
+        other and the reading and validation that follows (a load releases the GIL). Returns the threads.
+        Nothing is traced or compiled: a shape without a stored executable, or one not needed after all (a
+        scene that turns out to be invalid can change the chunks), costs at most a load. For the CLI, which
+        knows every scene's sizes from its JSON before validating them."""
         known = [_Sizes(*s) for s in sizes if s is not None]
         if not known or _compiled_store() is None:
-            return None
+            return []
         plan = _plan(known, self.threads, self.chunk_scenes)
         shapes = list(dict.fromkeys((key, size, split) for key, _, size, split in plan))
 
@@ -295,7 +301,7 @@ class Analyser:
                     loads.append(load)
                     held.add(item)
         if not loads:
-            return None
+            return []
         # the chunks of the shapes being loaded are solved as soon as their scenes are read (``_start``)
         records = [p for p, s in enumerate(sizes) if s is not None]
         for key, part, size, split in plan:
@@ -303,8 +309,31 @@ class Analyser:
                 chunk = (key, [records[j] for j in part], [tuple(known[j]) for j in part], size, split)
                 self._ahead.setdefault(records[part[-1]], []).append(chunk)
 
-        self._preload = load_in_background(loads)
-        return self._preload
+        return self._load_in_background(loads)
+
+    def _load_in_background(self, loads: list) -> list[threading.Thread]:
+        """``loads`` (of ``ShapeCache.loader``, in the order needed) in two background threads that take them
+        in turn (one where the analysis has one thread): loads overlap (``_compiled._Gate``)."""
+        lanes = max(1, min(2, self.threads, len(loads)))
+        threads = [load_in_background(loads[k::lanes]) for k in range(lanes)]
+        self._preloads += threads
+        return threads
+
+    def _load_ahead(self, plan: list, kw: dict) -> None:
+        """Start loading the stored executables of a pass's shapes that are neither held nor being loaded,
+        in the background (``_load_in_background``): the re-run passes' shapes (``afc_jax._driver``) loaded
+        one by one in the main thread before (0.3-0.9 s each for large 3D shapes; a file of 500 large
+        scenes with ten values of ``friction_edges`` loaded 14 of them). At most ``MAX_ANTICIPATED``, so
+        that none evicts another before it is used."""
+        if _compiled_store() is None:
+            return
+        loads = []
+        for (dim, h, M, F, C), size, split in list(dict.fromkeys((k, n, s) for k, _, n, s in plan))[:MAX_ANTICIPATED]:
+            load = _analyse_job.loader(blank_batch(dim, h, size, M, F, C), split_kinds=split, **kw)
+            if load is not None and not held_or_pending(load.key):
+                loads.append(load)
+        if loads:
+            self._load_in_background(loads)
 
     def _solve(self, idx: np.ndarray, level) -> list[dict]:
         """Rows of ``scenes[idx]``, in that order (batches solved ``threads`` at a time), with the LP
@@ -339,7 +368,12 @@ class Analyser:
                 done.update(part)
             self._started = []
             rest = [k for k in rest if k not in done]
-        batches = self._batches(rest, record=first)
+        # a re-run pass (``afc_jax._driver``) has a few scenes of each shape: chunks of 16, each slot padded
+        # with a copy of a scene, solved its programs up to 16 times (a file of 500 large scenes spent 7 s
+        # of its 15 on ten scenes' careful re-run)
+        plan = _plan([self.scenes[k] for k in rest], self.threads, self.chunk_scenes, smallest=16 if first else 1)
+        self._load_ahead(plan, kw)
+        batches = self._batches(rest, plan, record=first)
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):
             take(part, res)
         return out
@@ -390,7 +424,7 @@ class Analyser:
             self._distances(out)
         for row in out:
             row.pop("_need", None)
-        for thread in [self._preload, *self._distance_loads.values()]:
+        for thread in [*self._preloads, *self._distance_loads.values()]:
             if thread is not None:  # done by now (loads of shapes not needed after all)
                 thread.join()
         if self._pool is not None:

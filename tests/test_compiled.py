@@ -175,9 +175,10 @@ from afc_jax import io
 afc_jax.enable_caches(sys.argv[1])
 files = [io.open_scene_file(f) for f in sys.argv[2:]]
 analyser = an.Analyser(details=False)  # as the CLI's check: the first pass of afc_jax.analyse (STORE_SCRIPT)
-thread = analyser.anticipate([size for f in files for size in f.sizes()])
-assert thread is not None
-thread.join()
+threads = analyser.anticipate([size for f in files for size in f.sizes()])
+assert threads
+for thread in threads:
+    thread.join()
 held = c.programs_held()
 entry = an._analyse_job._entry
 def boom(key, static, *a):  # the first pass's shapes were all anticipated; a re-run's are not
@@ -306,6 +307,95 @@ def test_a_call_waits_for_the_background_load_of_its_shape():
     assert got[0] == "loaded" and order == ["mine"]  # before the second load ended
     thread.join()
     assert order == ["mine", "other"] and not c._pending
+
+
+def test_loads_overlap_and_a_compilation_runs_alone():
+    """``_compiled._gate``: loads of stored executables may run at once (they release the GIL: two
+    threads loaded eight large 3D executables in 2.4-3.1 s against 4.1-4.9 s one after another), a
+    compilation waits for them and they wait for it."""
+    import threading
+
+    import afc_jax._compiled as c
+
+    both_in = threading.Barrier(2, timeout=10)
+    events = []
+
+    def load():
+        with c._gate.load():
+            both_in.wait()  # raises BrokenBarrierError unless the other load is inside too
+            events.append("load")
+            time.sleep(0.2)
+
+    threads = [threading.Thread(target=load) for _ in range(2)]
+    for t in threads:
+        t.start()
+    time.sleep(0.05)
+    with c._gate.compile():  # entered only once both loads have left
+        events.append("compile")
+    for t in threads:
+        t.join()
+    assert events == ["load", "load", "compile"]
+
+    inside = threading.Event()
+
+    def waiting_load():
+        with c._gate.load():
+            inside.set()
+
+    with c._gate.compile():
+        t = threading.Thread(target=waiting_load)
+        t.start()
+        assert not inside.wait(0.3)  # a load waits for the compilation
+    assert inside.wait(10)
+    t.join()
+    assert c._gate._loads == 0 and not c._gate._compiling
+
+
+def test_a_rerun_loads_its_shapes_in_the_background_and_pads_little(monkeypatch):
+    """A re-run pass (``_driver``: the careful settings for scenes whose programs did not finish) starts
+    loading its shapes' stored executables in two background threads, in the order needed, and packs its
+    few scenes in chunks of a power of two from 1 (padded to 16, each copy of a scene solved its programs
+    again: ten scenes' careful re-run took 7 s of a 15 s file)."""
+    import threading
+
+    import numpy as np
+
+    import afc_jax
+    import afc_jax.analysis as an
+    from afc_jax import generate as gen
+    from afc_jax._driver import CAREFUL
+
+    rng = np.random.default_rng(3)
+    analyser = an.Analyser(threads=2)
+    for k in range(40):
+        analyser.add(afc_jax.parse_scene(gen.random_scene(rng, 2 + k % 2, 1 + k % 3, 4)))
+    loaded = []
+
+    def fake_loader(batch, **static):
+        def load():
+            loaded.append((threading.current_thread().name, batch.masses.shape, static["careful"]))
+            return False  # nothing kept: the shape is compiled as usual
+
+        load.key = ("fake", batch.masses.shape, tuple(sorted(static.items())))
+        return load
+
+    monkeypatch.setattr(an, "_compiled_store", lambda: "somewhere")
+    monkeypatch.setattr(an._analyse_job, "loader", fake_loader)
+    sizes = []
+    job = an._analyse_job.__call__
+    monkeypatch.setattr(type(an._analyse_job), "__call__", lambda self, b, **kw: sizes.append(b.masses.shape[0])
+                        or job(b, **kw))  # fmt: skip
+    idx = np.array([0, 1, 2, 5, 9])  # 2D m = 1, 2, 3 and 3D m = 2, 3 (two 3D m=3), in padded groups
+    rows = analyser._solve(idx, CAREFUL)
+    for t in analyser._preloads:
+        t.join()
+    assert len(rows) == 5 and all(r["first_kind"] is not None for r in rows)
+    plan = an._plan([analyser.scenes[k] for k in idx], 2, analyser.chunk_scenes, smallest=1)
+    assert sorted(sizes) == sorted(size for _, _, size, _ in plan) and max(sizes) < 16
+    assert all(size == 1 << (len(part) - 1).bit_length() for _, part, size, _ in plan)  # less than 2x
+    assert {name for name, _, _ in loaded} <= {t.name for t in analyser._preloads}
+    assert len(loaded) == len({key for key, _, _, _ in plan}) and all(careful for _, _, careful in loaded)
+    assert len(analyser._preloads) == 2
 
 
 STREAM_SCRIPT = """
