@@ -52,11 +52,11 @@ _PER_OBJECT = ("first_per_object", "first_per_object_decided", "quality_first_pe
 BATCH_BYTES = 2**29  # memory of the programs of one batch, about (a huge scene is solved alone)
 
 
-def _chunk_size(n: int, chunk_scenes: int, per_scene_bytes: int = 0, smallest: int = 16) -> int:
-    """Batch size for a group of n scenes: a power of two from ``smallest`` up to ``chunk_scenes`` (few
-    shapes, little padding), and small enough that the batch's programs fit in BATCH_BYTES."""
+def _chunk_size(n: int, chunk_scenes: int, per_scene_bytes: int = 0) -> int:
+    """Batch size for a group of n scenes: a power of two up to ``chunk_scenes`` (few shapes, little
+    padding), and small enough that the batch's programs fit in BATCH_BYTES."""
     cap = max(1, min(chunk_scenes, BATCH_BYTES // max(per_scene_bytes, 1)))
-    b = smallest if cap >= smallest else 1
+    b = 16 if cap >= 16 else 1
     while b < n and b < cap:
         b *= 2
     return min(b, cap)
@@ -76,14 +76,15 @@ class _Sizes(NamedTuple):
 
 
 def _plan(
-    scenes: Sequence, threads: int, chunk_scenes: int, smallest: int = 16
+    scenes: Sequence, threads: int, chunk_scenes: int, singles: bool = False
 ) -> list[tuple[tuple, list[int], int, bool]]:
     """``(key, part, size, split)`` per chunk of ``scenes`` (anything with dim, edges_per_contact, m, n, r):
     grouped by padded shape ``key`` (``_scene.group``), each group in chunks of one ``size`` (``part``: the
     positions of the chunk's scenes, at most ``size``), so that each shape is traced and compiled once: a
-    power of two from ``smallest`` for small groups (few sizes across calls), else equal chunks, a multiple
-    of the threads in number and of 16 scenes in size. ``split``: whether the group solves its two kinds
-    apart (``_scene.split_kinds``)."""
+    power of two from 16 for small groups (few sizes across calls), else equal chunks, a multiple of the
+    threads in number and of 16 scenes in size; with ``singles``, a group of fewer than 16 scenes in chunks
+    of one scene (a re-run pass: one shape whatever the count, and no copies solved for padding).
+    ``split``: whether the group solves its two kinds apart (``_scene.split_kinds``)."""
     out = []
     groups = group(scenes)
     # the most work first: its chunks keep both cores busy while the next shapes are loaded or compiled
@@ -94,9 +95,11 @@ def _plan(
         split = split_kinds(key, [scenes[k] for k in members])
         per = program_bytes(dim, M, F, C, h)
         n, cap = len(members), max(1, min(chunk_scenes, BATCH_BYTES // max(per, 1)))
-        if n < 512:  # one chunk (a power of two) unless memory says otherwise, then chunks of one
+        if singles and n < 16:
+            step = 1
+        elif n < 512:  # one chunk (a power of two) unless memory says otherwise, then chunks of one
             # size: a second shape to compile would cost more than the second thread saves
-            step = _chunk_size(n, chunk_scenes, per, smallest)
+            step = _chunk_size(n, chunk_scenes, per)
         else:
             k = threads * -(-(-(-n // cap)) // threads)  # a multiple of the threads
             step = min(cap, -(-(-(-n // k)) // 16) * 16)
@@ -368,10 +371,11 @@ class Analyser:
                 done.update(part)
             self._started = []
             rest = [k for k in rest if k not in done]
-        # a re-run pass (``afc_jax._driver``) has a few scenes of each shape: chunks of 16, each slot padded
-        # with a copy of a scene, solved its programs up to 16 times (a file of 500 large scenes spent 7 s
-        # of its 15 on ten scenes' careful re-run)
-        plan = _plan([self.scenes[k] for k in rest], self.threads, self.chunk_scenes, smallest=16 if first else 1)
+        # a re-run pass (``afc_jax._driver``) has a few scenes of each shape: in chunks of 16 every empty slot
+        # (a copy of a scene) solved its programs again (a file of 500 large scenes spent 7 s of its 15 on
+        # ten scenes' careful re-run); a scene at a time is one shape whatever the count (chunks of a power
+        # of two from 1 compiled up to four shapes where 16 compiled one: 112 against 98 s cold)
+        plan = _plan([self.scenes[k] for k in rest], self.threads, self.chunk_scenes, singles=not first)
         self._load_ahead(plan, kw)
         batches = self._batches(rest, plan, record=first)
         for part, res in map_in_threads(solve, batches, self.threads, key=_shape_key, prepare=prepare):

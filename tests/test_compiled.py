@@ -354,8 +354,8 @@ def test_loads_overlap_and_a_compilation_runs_alone():
 def test_a_rerun_loads_its_shapes_in_the_background_and_pads_little(monkeypatch):
     """A re-run pass (``_driver``: the careful settings for scenes whose programs did not finish) starts
     loading its shapes' stored executables in two background threads, in the order needed, and packs its
-    few scenes in chunks of a power of two from 1 (padded to 16, each copy of a scene solved its programs
-    again: ten scenes' careful re-run took 7 s of a 15 s file)."""
+    few scenes a scene at a time (padded to 16, each copy of a scene solved its programs again: ten
+    scenes' careful re-run took 7 s of a 15 s file)."""
     import threading
 
     import numpy as np
@@ -390,9 +390,8 @@ def test_a_rerun_loads_its_shapes_in_the_background_and_pads_little(monkeypatch)
     for t in analyser._preloads:
         t.join()
     assert len(rows) == 5 and all(r["first_kind"] is not None for r in rows)
-    plan = an._plan([analyser.scenes[k] for k in idx], 2, analyser.chunk_scenes, smallest=1)
-    assert sorted(sizes) == sorted(size for _, _, size, _ in plan) and max(sizes) < 16
-    assert all(size == 1 << (len(part) - 1).bit_length() for _, part, size, _ in plan)  # less than 2x
+    plan = an._plan([analyser.scenes[k] for k in idx], 2, analyser.chunk_scenes, singles=True)
+    assert sizes == [1] * 5 and sorted(sizes) == sorted(size for _, _, size, _ in plan)  # nothing padded
     assert {name for name, _, _ in loaded} <= {t.name for t in analyser._preloads}
     assert len(loaded) == len({key for key, _, _, _ in plan}) and all(careful for _, _, careful in loaded)
     assert len(analyser._preloads) == 2
