@@ -17,7 +17,8 @@ filled; the median of three runs); the HiGHS loop (tests/highs_oracle.py, numpy 
 ``linprog(method="highs")`` call per program, every program of a scene) on a seeded subsample, timed in
 three parts, each after one of the warm runs; ratios per scene, the engine's programs per second, verdict
 agreement on the subsample, and the flops a scene needs (tableau entries x pivots x 2) against the time it
-took. Writes ``results/workloads/workloads.json`` and
+took; and the time of a process that only imports afc_jax, with the ratio each row would reach without it
+and the most a whole process could reach. Writes ``results/workloads/workloads.json`` and
 ``results/workloads/README.md``.
 """
 
@@ -132,6 +133,13 @@ def run(cmd: list[str], cache: str, stdout=subprocess.DEVNULL) -> float:
     return time.perf_counter() - t0
 
 
+def start_seconds(tmp: Path) -> float:
+    """The median time of a process that only imports ``afc_jax.cli`` (Python, JAX and afc_jax): a part of
+    every row's whole-process time that no engine work removes."""
+    cache = str(tmp / "start-cache")
+    return float(np.median([run([sys.executable, "-c", "import afc_jax.cli"], cache) for _ in range(5)]))
+
+
 def flops_per_scene(s: dict) -> float:
     """Tableau entries x pivots x 2 flops, summed over programs: the dual engine's tableau of R + 1 rows
     and N + 2q + R columns, about R pivots per program (measured: 12.5 for R = 12 and 18)."""
@@ -169,7 +177,7 @@ class Highs:
         return len(self.pick) / self.seconds
 
 
-def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
+def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> dict:
     sizes = {
         "line3_check": 20000,
         "mixed_check": 5168,
@@ -247,6 +255,10 @@ def bench(name: str, scale: float, baseline: int, tmp: Path) -> dict:
         "agreement": f"{agree}/{len(pick)}",
         "flops_per_scene_estimate": round(flops, 0),
         "gflops_implied_warm": round(flops * count / warm / 1e9, 2),
+        "process_start_s": round(start, 3),
+        # the ratio without the import, and the most a whole process could reach if nothing but it took time
+        "ratio_after_start": round(count / max(warm - start, 1e-9) / highs_rate, 1),
+        "ratio_ceiling_start_alone": round(count / start / highs_rate, 1),
     }
     if solve_s:
         row["sweep_solve_s"] = solve_s
@@ -265,8 +277,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        start = start_seconds(Path(tmp))
         for name in a.only.split(","):
-            row = bench(name, a.scale, a.baseline, Path(tmp))
+            row = bench(name, a.scale, a.baseline, Path(tmp), start)
             print(json.dumps(row), flush=True)
             rows.append(row)
     a.out.mkdir(parents=True, exist_ok=True)
@@ -284,20 +297,26 @@ def main(argv=None) -> int:
         "loop in the same run, timed in three parts, one after each warm run.",
         "",
         "| workload | scenes | afc-jax scenes/s | HiGHS scenes/s | ratio warm (cold) | programs/s | agreement | "
-        "GFLOP/s implied |",
-        "|---|---|---|---|---|---|---|---|",
+        "GFLOP/s implied | ratio after the import | ceiling (the import alone) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['workload']} | {r['scenes']} | {r['afc_jax_scenes_per_s_warm']} | "
             f"{r['highs_loop_scenes_per_s']} | {r['ratio_warm']}x ({r['ratio_cold']}x) | "
-            f"{int(r['afc_jax_programs_per_s_warm'])} | {r['agreement']} | {r['gflops_implied_warm']} |"
+            f"{int(r['afc_jax_programs_per_s_warm'])} | {r['agreement']} | {r['gflops_implied_warm']} | "
+            f"{r['ratio_after_start']}x | {r['ratio_ceiling_start_alone']}x |"
         )
     lines += [
         "",
         "GFLOP/s implied: the flops a scene needs by the estimate (tableau entries x about R pivots x 2 per "
         "program) times scenes per second; a 2-core CPU peaks near 40 GFLOP/s in float64, so the gap to the "
         "machine's limit is the ratio of the two.",
+        "",
+        "The import: a process that only imports `afc_jax.cli` (Python, JAX, afc_jax) took "
+        f"{rows[0]['process_start_s']} s (median of five). *Ratio after the import*: the warm ratio with that "
+        "time taken off the afc-jax process; *ceiling*: the ratio a whole process would reach if nothing but the "
+        "import took time.",
         "",
     ]
     (a.out / "README.md").write_text("\n".join(lines))
