@@ -138,7 +138,8 @@ def campaign(count: int, large: bool, seed: int) -> dict:
         path = Path(tmp) / "scenes.jsonl"
         path.write_text("".join(json.dumps(sc) + "\n" for sc in checked))
         t0 = time.perf_counter()
-        run = subprocess.run(["afc-jax", "check", "--json", "--quiet", "--no-distance", str(path)],
+        cli = [sys.executable, "-m", "afc_jax.cli"]  # ``afc-jax`` itself, whether or not its script is on PATH
+        run = subprocess.run([*cli, "check", "--json", "--quiet", "--no-distance", str(path)],
                              capture_output=True, text=True)  # fmt: skip
         seconds = time.perf_counter() - t0
     if run.returncode not in (0, 1):
