@@ -317,7 +317,7 @@ def test_loads_overlap_and_a_compilation_runs_alone():
 
     import afc_jax._compiled as c
 
-    both_in = threading.Barrier(2, timeout=10)
+    both_in = threading.Barrier(3, timeout=10)
     events = []
 
     def load():
@@ -329,7 +329,7 @@ def test_loads_overlap_and_a_compilation_runs_alone():
     threads = [threading.Thread(target=load) for _ in range(2)]
     for t in threads:
         t.start()
-    time.sleep(0.05)
+    both_in.wait()  # both loads are inside
     with c._gate.compile():  # entered only once both loads have left
         events.append("compile")
     for t in threads:
@@ -351,11 +351,11 @@ def test_loads_overlap_and_a_compilation_runs_alone():
     assert c._gate._loads == 0 and not c._gate._compiling
 
 
-def test_a_rerun_loads_its_shapes_in_the_background_and_pads_little(monkeypatch):
+def test_a_rerun_loads_its_shapes_in_the_background_and_pads_nothing(monkeypatch):
     """A re-run pass (``_driver``: the careful settings for scenes whose programs did not finish) starts
-    loading its shapes' stored executables in two background threads, in the order needed, and packs its
-    few scenes a scene at a time (padded to 16, each copy of a scene solved its programs again: ten
-    scenes' careful re-run took 7 s of a 15 s file)."""
+    loading its shapes' stored executables in two background threads, in the order needed, and solves its
+    few scenes a scene at a time (in chunks of 16, each empty slot, a copy of a scene, solved its programs
+    again: ten scenes' careful re-run took 7 s of a 15 s file)."""
     import threading
 
     import numpy as np
