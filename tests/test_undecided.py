@@ -45,6 +45,7 @@ def _fake(fail_careful):
         )
 
     fake.prepare = real.prepare  # compiles the real job's program (the driver calls it first)
+    fake.loader = lambda *args, **static: None  # no stored executable of the fake (where a store is on)
     return fake
 
 
