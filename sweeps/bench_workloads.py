@@ -134,10 +134,12 @@ def run(cmd: list[str], cache: str, stdout=subprocess.DEVNULL) -> float:
 
 
 def start_seconds(tmp: Path) -> float:
-    """The median time of a process that only imports ``afc_jax.cli`` (Python, JAX and afc_jax): a part of
-    every row's whole-process time that no engine work removes."""
+    """The median time of a process that only imports ``afc_jax.cli`` (Python, JAX and afc_jax) and ends as
+    the CLI does (``os._exit``: a normal interpreter exit after importing JAX costs another 0.1-0.2 s): a
+    part of every row's whole-process time that no engine work removes."""
     cache = str(tmp / "start-cache")
-    return float(np.median([run([sys.executable, "-c", "import afc_jax.cli"], cache) for _ in range(5)]))
+    code = "import os, afc_jax.cli; os._exit(0)"
+    return float(np.median([run([sys.executable, "-c", code], cache) for _ in range(5)]))
 
 
 def flops_per_scene(s: dict) -> float:
@@ -313,7 +315,8 @@ def main(argv=None) -> int:
         "program) times scenes per second; a 2-core CPU peaks near 40 GFLOP/s in float64, so the gap to the "
         "machine's limit is the ratio of the two.",
         "",
-        "The import: a process that only imports `afc_jax.cli` (Python, JAX, afc_jax) took "
+        "The import: a process that only imports `afc_jax.cli` (Python, JAX, afc_jax) and ends as the CLI does "
+        "(`os._exit`) took "
         f"{rows[0]['process_start_s']} s (median of five). *Ratio after the import*: the warm ratio with that "
         "time taken off the afc-jax process; *ceiling*: the ratio a whole process would reach if nothing but the "
         "import took time.",
