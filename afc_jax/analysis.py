@@ -108,6 +108,18 @@ def _plan(
     return out
 
 
+def _stored_loads(plan: list, kw: dict) -> list[tuple[tuple, Callable[[], bool]]]:
+    """``((key, size, split), load)`` for the first ``MAX_ANTICIPATED`` shapes of a :func:`_plan` whose
+    analysis executable (LP settings ``kw``) the program store keeps (``ShapeCache.loader``)."""
+    out = []
+    for item in list(dict.fromkeys((key, size, split) for key, _, size, split in plan))[:MAX_ANTICIPATED]:
+        (dim, h, M, F, C), size, split = item
+        load = _analyse_job.loader(blank_batch(dim, h, size, M, F, C), split_kinds=split, **kw)
+        if load is not None:
+            out.append((item, load))
+    return out
+
+
 _SUMMARY = (
     "first_per_object",
     "first_per_object_decided",
@@ -291,18 +303,9 @@ class Analyser:
         if not known or _compiled_store() is None:
             return []
         plan = _plan(known, self.threads, self.chunk_scenes)
-        shapes = list(dict.fromkeys((key, size, split) for key, _, size, split in plan))
-
-        loads, held = [], set()
         with jax.enable_x64(True):  # as ``finish`` runs
-            for item in shapes[:MAX_ANTICIPATED]:
-                (dim, h, M, F, C), size, split = item
-                load = _analyse_job.loader(
-                    blank_batch(dim, h, size, M, F, C), split_kinds=split, all_directions=self._all, **self._levels[0]
-                )
-                if load is not None:
-                    loads.append(load)
-                    held.add(item)
+            stored = _stored_loads(plan, dict(self._levels[0], all_directions=self._all))
+        loads, held = [load for _, load in stored], {item for item, _ in stored}
         if not loads:
             return []
         # the chunks of the shapes being loaded are solved as soon as their scenes are read (``_start``)
@@ -330,11 +333,7 @@ class Analyser:
         that none evicts another before it is used."""
         if _compiled_store() is None:
             return
-        loads = []
-        for (dim, h, M, F, C), size, split in list(dict.fromkeys((k, n, s) for k, _, n, s in plan))[:MAX_ANTICIPATED]:
-            load = _analyse_job.loader(blank_batch(dim, h, size, M, F, C), split_kinds=split, **kw)
-            if load is not None and not held_or_pending(load.key):
-                loads.append(load)
+        loads = [load for _, load in _stored_loads(plan, kw) if not held_or_pending(load.key)]
         if loads:
             self._load_in_background(loads)
 
