@@ -12,6 +12,7 @@ import numpy as np
 from . import distributed
 from ._adaptive import Subset
 from ._compiled import ShapeCache
+from ._contacts import call_scenes
 from ._config import float64
 from ._driver import solve_with_careful_rerun
 from ._placement import place_all as _place_all
@@ -74,18 +75,32 @@ def write_samples(
     return len(pick)
 
 
+def call_size(base, size: int) -> int:
+    """Placements per call of the jitted solve for chunks of ``size``: a chunk is solved in calls whose
+    tableaux fit the cache (``afc_jax._contacts.call_scenes``), all of one size (the chunk shared out
+    evenly). Depends only on the scene's padded shape and ``size``: one compilation per sweep."""
+    dims = (base.dim, base.friction_edges, base.masses.shape[0], base.finger_mu.shape[0], base.contact_mu.shape[0])
+    calls = -(-size // min(size, call_scenes(*dims)))
+    return -(-size // calls)
+
+
 def _compute_chunk(base, geo, static_axes, pl: Placements, start: int, size: int) -> dict:
-    """Results of placements ``start .. start + size - 1``, every call padded to ``size`` placements with its
-    first one (one shape, one compilation). Placements with an unfinished program are solved again with
-    the careful settings (``afc_jax._driver``)."""
+    """Results of placements ``start .. start + size - 1``, in calls of ``call_size`` placements, each padded
+    to that size with its first one (one shape, one compilation). Placements with an unfinished program are
+    solved again with the careful settings (``afc_jax._driver``)."""
     n = min(size, len(pl) - start)
     vals = pl.take(np.arange(start, start + n))
+    call = call_size(base, size)
 
     def solve(idx, level):  # the in-call spare re-solve, then the careful settings (``_driver.LEVELS``)
-        v = np.repeat(vals[idx[:1]], size, axis=0)
-        v[: len(idx)] = vals[idx]
-        res = jax.device_get(_solve(base, geo, v, static_axes, careful=level["careful"]))
-        return {key: np.asarray(a)[: len(idx)] for key, a in res.items()}
+        parts = []
+        for s in range(0, len(idx), call):
+            sub = idx[s : s + call]
+            v = np.repeat(vals[sub[:1]], call, axis=0)
+            v[: len(sub)] = vals[sub]
+            res = jax.device_get(_solve(base, geo, v, static_axes, careful=level["careful"]))
+            parts.append({key: np.asarray(a)[: len(sub)] for key, a in res.items()})
+        return {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
 
     return solve_with_careful_rerun(solve, n, lambda res: res["undecided"].astype(np.int64))
 

@@ -27,6 +27,29 @@ def program_shape(dim: int, h: int, m: int, n: int, r: int) -> tuple[int, int, i
     return q, max(q + c * r, q * m), (n + r) * h
 
 
+# Tableau bytes one call of the LP engine should hold at most (``call_scenes``): two threads' calls then stay
+# within a 32 MB L3 cache. Measured on the 2-core AMD VM (L2 1 MB a core, L3 32 MB), whole warm sweeps of
+# 20,000-110,592 placements at calls of 32-8,473 placements: the fastest calls held 4-12 MB of tableaux, and
+# calls of 50 MB (the line3 grid's chunks of 8,473) solved 1.38x slower, calls of 55 MB (six discs' chunks of
+# 1,038) 1.25x slower.
+CALL_TABLEAU_BYTES = 8 << 20
+
+
+def tableau_bytes(dim: int, h: int, m: int, n: int, r: int) -> int:
+    """Bytes of one scene's dual simplex tableaux ``[G | t | B^-1]`` with the reduced costs (float64): m
+    first-kind ones of q + c r rows and one second-kind one of q m rows (``afc_jax._lp._dual_lanes``)."""
+    q, c, h = model_sizes(dim, h)
+    N = (n + r) * h
+    R1, R2 = q + c * r, q * m
+    return 8 * (m * (R1 + 1) * (N + 2 * q + R1) + (R2 + 1) * (N + 2 * q + R2))
+
+
+def call_scenes(dim: int, h: int, m: int, n: int, r: int, floor: int = 16) -> int:
+    """Scenes (or placements) per call of the LP engine whose tableaux fit ``CALL_TABLEAU_BYTES``, at least
+    ``floor``."""
+    return max(floor, CALL_TABLEAU_BYTES // max(1, tableau_bytes(dim, h, m, n, r)))
+
+
 def kinds_apart(R1: int, R2: int) -> bool:
     """Whether first- and second-kind programs of R1 and R2 rows (q + c C and q M) are worth solving by two
     LP calls, each at its own row count: where padding the smaller to the larger would add a third or more."""

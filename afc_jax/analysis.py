@@ -20,7 +20,7 @@ from ._afc import AFCResult, analyse_batch_impl
 from ._compiled import ShapeCache, held_or_pending, load_in_background, store as _compiled_store
 from ._config import float64, host_threads, map_in_threads
 from ._distance import distance
-from ._contacts import model_sizes
+from ._contacts import call_scenes, model_sizes
 from ._driver import CAREFUL, FAST, ORDINARY, solve_with_careful_rerun
 from ._lp import OPTIMAL, Status, unfinished
 from ._scene import (
@@ -94,12 +94,14 @@ def _plan(
         dim, h, M, F, C = key
         split = split_kinds(key, [scenes[k] for k in members])
         per = program_bytes(dim, M, F, C, h)
-        n, cap = len(members), max(1, min(chunk_scenes, BATCH_BYTES // max(per, 1)))
+        # at most the scenes whose tableaux fit the cache (``_contacts.call_scenes``)
+        chunk_cap = min(chunk_scenes, call_scenes(*key))
+        n, cap = len(members), max(1, min(chunk_cap, BATCH_BYTES // max(per, 1)))
         if singles and n < 16:
             step = 1
         elif n < 512:  # one chunk (a power of two) unless memory says otherwise, then chunks of one
             # size: a second shape to compile would cost more than the second thread saves
-            step = _chunk_size(n, chunk_scenes, per)
+            step = _chunk_size(n, chunk_cap, per)
         else:
             k = threads * -(-(-(-n // cap)) // threads)  # a multiple of the threads
             step = min(cap, -(-(-(-n // k)) // 16) * 16)
