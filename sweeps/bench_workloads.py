@@ -247,6 +247,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
         "programs_per_scene": round(programs, 1),
         "afc_jax_cold_s": round(cold, 2),
         "afc_jax_warm_s": round(warm, 2),
+        "afc_jax_warm_runs_s": [round(x, 3) for x in times],  # the spread: this VM's speed moves by 10-25%
         "afc_jax_scenes_per_s_warm": round(count / warm, 1),
         "afc_jax_scenes_per_s_cold": round(count / cold, 1),
         "afc_jax_programs_per_s_warm": round(count * programs / warm, 0),
