@@ -42,7 +42,7 @@ def _solve(base, geo, vals, axes, careful=False):
     return _solve_placements(base, geo, vals, axes=axes, careful=careful)
 
 
-_place_batch = ShapeCache(_place_all, "place")
+_place_batch = ShapeCache(_place_all, "place", exportable=True)  # kept: a sweep's samples cost no tracing
 
 
 def _placed_scenes(scene, base, geo, static_axes, vals) -> list[dict]:

@@ -152,12 +152,15 @@ def _out_recipe(out) -> tuple[dict, list]:
     """A job's output as (recipe, leaves): a dict of arrays, or a dataclass of arrays (``afc_jax._pytree``)."""
     if isinstance(out, dict):
         return {"kind": "dict", "keys": list(out)}, list(out.values())
-    if dataclasses.is_dataclass(out):
-        names = [f.name for f in dataclasses.fields(out)]
+    if dataclasses.is_dataclass(out):  # its static fields (sizes: ``_pytree.static``) go into the recipe
+        fields = dataclasses.fields(out)
+        names = [f.name for f in fields if not f.metadata.get("static", False)]
         cls = type(out)
-        return {"kind": "class", "class": f"{cls.__module__}:{cls.__qualname__}", "keys": names}, [
-            getattr(out, n) for n in names
-        ]
+        recipe = {"kind": "class", "class": f"{cls.__module__}:{cls.__qualname__}", "keys": names}
+        statics = {f.name: getattr(out, f.name) for f in fields if f.metadata.get("static", False)}
+        if statics:
+            recipe["static"] = statics
+        return recipe, [getattr(out, n) for n in names]
     raise TypeError(f"{type(out).__name__}: an exportable job returns a dict or a dataclass of arrays")
 
 
@@ -165,6 +168,7 @@ def _rebuild(recipe: dict, values) -> object:
     kw = dict(zip(recipe["keys"], values))
     if recipe["kind"] == "dict":
         return kw
+    kw.update(recipe.get("static", {}))
     module, name = recipe["class"].split(":")
     return getattr(importlib.import_module(module), name)(**kw)
 

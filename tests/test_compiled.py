@@ -444,3 +444,56 @@ def test_chunks_are_solved_while_the_file_is_read(tmp_path):
     assert outs[0] == outs[1]
     rows = [json.loads(x) for x in outs[1].splitlines()]
     assert len(rows) == 1100 and sum("error" in x for x in rows) == 2
+
+
+SAMPLES_SCRIPT = """
+import json, sys, afc_jax, afc_jax._chunks as ch
+from afc_jax import generate as gen
+from afc_jax.sweep import run_sweep
+assert afc_jax.enable_caches(sys.argv[1]) == sys.argv[1]
+if sys.argv[2] == "no-tracing":
+    def boom(*a, **k):
+        raise AssertionError("traced although the program was stored")
+    ch._solve_placements.fn = ch._place_batch.fn = boom
+s = gen.paper_case(3)
+spec = {"scene": s, "axes": [{"name": "a", "kind": "finger_angle", "finger": 0,
+                              "values": {"start": 0, "stop": 360, "num": 90}}]}
+run_sweep(spec, sys.argv[3], samples_out=12)
+print(open(sys.argv[3] + "/samples.jsonl").read())
+"""
+
+
+def test_a_sweeps_samples_are_placed_by_a_stored_program(tmp_path):
+    """The placements a sweep writes as full scenes (``samples.jsonl``) are made by a stored program too (a
+    dataclass output: its static fields, the sizes, are kept in the program's recipe), so a later sweep
+    of the same scene traces nothing and writes the same samples."""
+
+    def run(mode, out):
+        r = subprocess.run([sys.executable, "-c", SAMPLES_SCRIPT, str(tmp_path / "cache"), mode, str(tmp_path / out)],
+                           capture_output=True, text=True, timeout=900)  # fmt: skip
+        assert r.returncode == 0, r.stderr[-3000:]
+        return r.stdout
+
+    first = run("trace", "a")
+    assert len(first.strip().splitlines()) == 12
+    assert sorted(p.name.split("-")[0] for p in (tmp_path / "cache" / "programs").glob("*.jaxexp")) == [
+        "place", "sweep_chunk"]  # fmt: skip
+    assert run("no-tracing", "b") == first
+
+
+def test_a_dataclass_output_keeps_its_static_fields_through_the_recipe():
+    import json
+
+    import numpy as np
+
+    import afc_jax
+    from afc_jax import generate as gen
+    from afc_jax._compiled import _out_recipe, _rebuild
+
+    batch = afc_jax.pack([afc_jax.parse_scene(gen.paper_case(3))])
+    recipe, leaves = _out_recipe(batch)
+    back = _rebuild(json.loads(json.dumps(recipe)), leaves)  # as the store's header keeps the recipe
+    assert type(back) is type(batch) and (back.dim, back.friction_edges) == (batch.dim, batch.friction_edges)
+    assert len(leaves) == len(recipe["keys"]) and "dim" not in recipe["keys"]
+    for name in recipe["keys"]:
+        np.testing.assert_array_equal(getattr(back, name), getattr(batch, name))
