@@ -154,10 +154,10 @@ def _out_recipe(out) -> tuple[dict, list]:
         return {"kind": "dict", "keys": list(out)}, list(out.values())
     if dataclasses.is_dataclass(out):  # its static fields (sizes: ``_pytree.static``) go into the recipe
         fields = dataclasses.fields(out)
-        names = [f.name for f in fields if not f.metadata.get("static", False)]
+        statics = {f.name: getattr(out, f.name) for f in fields if f.metadata.get("static", False)}
+        names = [f.name for f in fields if f.name not in statics]
         cls = type(out)
         recipe = {"kind": "class", "class": f"{cls.__module__}:{cls.__qualname__}", "keys": names}
-        statics = {f.name: getattr(out, f.name) for f in fields if f.metadata.get("static", False)}
         if statics:
             recipe["static"] = statics
         return recipe, [getattr(out, n) for n in names]
