@@ -149,6 +149,7 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
     it0 = jnp.zeros((B,), jnp.int32)
     row_idx = jnp.arange(R, dtype=jnp.int32)[:, None]
     row_idx2 = jnp.arange(R + 2, dtype=jnp.int32)[:, None]
+    iota_n = jnp.arange(N, dtype=dtype)[:, None]
 
     def cond(state):
         k, _, _, _, _, done, _, _ = state
@@ -160,7 +161,8 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
         neg = (d < -tol_cost) & ~blocked
         any_neg = jnp.any(neg, axis=0)
         bland = it >= bland_after
-        j = jnp.where(bland, _first(neg), _argmin0(d)).astype(jnp.int32)
+        # one arg-min for both rules: the reduced cost, or under Bland's rule the index of a negative one
+        j = _argmin0(jnp.where(bland[None, :], jnp.where(neg, iota_n, N), d))
 
         w = -T[R + 1, N, :]
         p1_end = (phase == 1) & (~any_neg | (w <= tol_feas))
@@ -182,9 +184,8 @@ def _solve_chunk(G, t, cost=None, *, max_iter, bland_after, tol_cost, tol_piv, t
         ratio = jnp.where(forced, -1.0, ratio)
         rmin = jnp.min(ratio, axis=0)
         ties = ratio <= rmin[None, :] + 1e-12 * (1.0 + jnp.abs(rmin[None, :]))
-        l_dantzig = _argmax0(jnp.where(ties, jnp.abs(a), -1.0))
-        l_bland = _argmin0(jnp.where(ties, basis, N + 1))
-        l = jnp.where(bland, l_bland, l_dantzig).astype(jnp.int32)
+        # the largest pivot among the ties, or under Bland's rule the smallest basic index (one arg-max)
+        l = _argmax0(jnp.where(ties, jnp.where(bland[None, :], -basis.astype(dtype), jnp.abs(a)), -jnp.inf))
         # A column with no admissible pivot cannot improve (both objectives are bounded below), so its
         # negative reduced cost is rounding noise: it is blocked until the next real pivot.
         no_row = pivoting & ~jnp.isfinite(rmin)
@@ -373,6 +374,7 @@ def _dual_lanes(
     iota_r = jnp.arange(R, dtype=jnp.int32)
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)
     iota_k = jnp.arange(K, dtype=jnp.int32)
+    iota_n = jnp.arange(N, dtype=dtype)
 
     def refill(s):
         """Lanes whose program is done (k = K) hand its answers to the outputs and take the next program
@@ -435,9 +437,8 @@ def _dual_lanes(
         var = jnp.where(is_art, N + iota_r, basis)
         Binv = T[:R, N + K :]  # (R, R)
         weight = jnp.sum(Binv * Binv, axis=1)  # > 0: B^-1 is regular
-        r_steep = _argmax0(jnp.where(infeas, viol * viol / weight, -1.0))
-        r_bland = _argmin0(jnp.where(infeas, var, N + R + 1))
-        r = jnp.where(bland, r_bland, r_steep).astype(jnp.int32)
+        # one arg-max for both rules: the steepest-edge score, or under Bland's rule minus the index
+        r = _argmax0(jnp.where(infeas, jnp.where(bland, -var.astype(dtype), viol * viol / weight), -jnp.inf))
         prow = jax.lax.dynamic_index_in_dim(T, r, 0, False)  # (W,)
         a = prow[:N]
         b = xk[r]
@@ -447,9 +448,8 @@ def _dual_lanes(
         ratio = jnp.where(cand, d / jnp.where(cand, sg * a, 1.0), jnp.inf)
         rmin = jnp.min(ratio)
         ties = ratio <= rmin + 1e-12 * (1.0 + jnp.abs(rmin))
-        j_dantzig = _argmax0(jnp.where(ties, jnp.abs(a), -1.0))
-        j_bland = _first(ties)
-        j = jnp.where(bland, j_bland, j_dantzig).astype(jnp.int32)
+        # the largest pivot among the ties, or under Bland's rule the first tie (one arg-max for both)
+        j = _argmax0(jnp.where(ties, jnp.where(bland, -iota_n, jnp.abs(a)), -jnp.inf))
 
         finish_opt, finish_inf, finish_cap, pivoting = _dual_outcome(k < K, any_inf, rmin, itk, max_iter)
 
@@ -539,6 +539,7 @@ def _dual_chunk(
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
     lane = jnp.arange(P)
     iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
+    iota_n = jnp.arange(N, dtype=dtype)
     Gs = jnp.transpose(G / scale[:, :, None], (1, 2, 0))  # (R, N, P)
     ts = jnp.transpose(t / scale[:, None, :], (2, 1, 0))  # (R, K, P)
     eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, P))
@@ -564,9 +565,8 @@ def _dual_chunk(
         var = jnp.where(is_art, N + iota_r, basis)
         Binv = T[:R, N + K :, :]  # (R, R, L)
         weight = jnp.sum(Binv * Binv, axis=1)  # > 0: B^-1 is regular
-        r_steep = _argmax0(jnp.where(infeas, viol * viol / weight, -1.0))
-        r_bland = _argmin0(jnp.where(infeas, var, N + R + 1))
-        r = jnp.where(bland, r_bland, r_steep).astype(jnp.int32)
+        # one arg-max for both rules: the steepest-edge score, or under Bland's rule minus the index
+        r = _argmax0(jnp.where(infeas, jnp.where(bland[None, :], -var.astype(dtype), viol * viol / weight), -jnp.inf))
         prow = jnp.take_along_axis(T, r[None, None, :], axis=0)[0]  # (W, L)
         a = prow[:N]
         b = jnp.take_along_axis(xk, r[None, :], axis=0)[0]
@@ -576,9 +576,8 @@ def _dual_chunk(
         ratio = jnp.where(cand, d / jnp.where(cand, sg[None, :] * a, 1.0), jnp.inf)
         rmin = jnp.min(ratio, axis=0)
         ties = ratio <= rmin[None, :] + 1e-12 * (1.0 + jnp.abs(rmin[None, :]))
-        j_dantzig = _argmax0(jnp.where(ties, jnp.abs(a), -1.0))
-        j_bland = _first(ties)
-        j = jnp.where(bland, j_bland, j_dantzig).astype(jnp.int32)
+        # the largest pivot among the ties, or under Bland's rule the first tie (one arg-max for both)
+        j = _argmax0(jnp.where(ties, jnp.where(bland[None, :], -iota_n[:, None], jnp.abs(a)), -jnp.inf))
 
         finish_opt, finish_inf, finish_cap, pivoting = _dual_outcome(k < K, any_inf, rmin, itk, max_iter)
 

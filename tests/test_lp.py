@@ -130,6 +130,34 @@ def test_directions_against_highs(R, N, K):
                 assert np.isinf(value[p, k])
 
 
+@pytest.mark.parametrize("R,N,K", [(9, 10, 6), (18, 64, 12)])
+def test_directions_by_blands_rule_alone_against_highs(R, N, K):
+    """Bland's rule from the first pivot (``bland_after=0``) gives HiGHS's verdicts and values, with no
+    program left at the cap: each step picks the leaving row and the entering column of either rule with
+    one arg-max (minus the index as the key under Bland's rule). The small shape is solved in fixed chunks
+    here (loops kernel by kernel), the large one in refilled lanes."""
+    import jax
+
+    from afc_jax._lp import fixed_chunks, simplex_directions
+
+    assert fixed_chunks(R, N, K) == (N == 10)  # both loops are exercised
+    rng = np.random.default_rng(R * 7 + N + K)
+    G, t = _directions_programs(rng, 40, K, R, N)
+    with jax.enable_x64(True):
+        res = simplex_directions(np.asarray(G, np.float64), np.asarray(t, np.float64), bland_after=0)
+        steep = simplex_directions(np.asarray(G, np.float64), np.asarray(t, np.float64))
+    status, value = np.asarray(res.status), np.asarray(res.value)
+    assert set(np.unique(status)) <= {OPTIMAL, INFEASIBLE}
+    np.testing.assert_array_equal(status, np.asarray(steep.status))
+    assert not np.array_equal(np.asarray(res.iterations), np.asarray(steep.iterations))  # another path
+    for p in range(len(G)):
+        for k in range(K):
+            ref = linprog(np.ones(N), A_eq=G[p], b_eq=t[p, k], bounds=(0, None), method="highs")
+            assert (ref.status == 0) == (status[p, k] == OPTIMAL), (p, k)
+            if ref.status == 0:
+                assert value[p, k] == pytest.approx(ref.fun, rel=1e-7, abs=1e-9)
+
+
 def test_directions_checks_catch_a_wrong_tableau_decision():
     """Tolerances that make the tableau decide wrongly give NUMERICAL (no verdict), never a wrong one:
     a loose feasibility tolerance accepts negative basic values (the residual check fails), a loose pivot
