@@ -119,6 +119,24 @@ def _argmax0(x):
     return _first(x >= jnp.max(x, axis=0)[None])
 
 
+def _argmax_packed(key):
+    """The first index of the largest non-negative ``key`` along axis 0 (0 where there is none; negative
+    keys are not candidates) in one max-reduce: the index (b = bits of n - 1) is packed into the low b bits
+    of the key's bit pattern (non-negative floats order as their bits), so keys that differ only there
+    (relatively, by less than 2^(b - 52) in float64, 2^(b - 23) in float32) count as equal and the first of
+    them wins. ``_argmax0`` takes two reduces; with it the dual simplex's pick of the entering column took
+    10-15% more time on 3D programs."""
+    n = key.shape[0]
+    b = max(1, (n - 1).bit_length())
+    itype = jnp.int64 if key.dtype == jnp.float64 else jnp.int32
+    mask = (1 << b) - 1
+    bits = jax.lax.bitcast_convert_type(jnp.maximum(key, 0.0).astype(key.dtype), itype)
+    iota = jnp.arange(n, dtype=itype).reshape((n,) + (1,) * (key.ndim - 1))
+    packed = jnp.where(key >= 0, (bits & ~mask) | (mask - iota), -1)
+    top = jnp.max(packed, axis=0)
+    return jnp.where(top >= 0, mask - (top & mask), 0).astype(jnp.int32)
+
+
 def _argmin0(x):
     """``jnp.argmin(x, axis=0)`` (the first minimum) for arrays without NaN, as two plain reduces."""
     return _first(x <= jnp.min(x, axis=0)[None])
@@ -374,7 +392,6 @@ def _dual_lanes(
     iota_r = jnp.arange(R, dtype=jnp.int32)
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)
     iota_k = jnp.arange(K, dtype=jnp.int32)
-    iota_n = jnp.arange(N, dtype=dtype)
 
     def refill(s):
         """Lanes whose program is done (k = K) hand its answers to the outputs and take the next program
@@ -448,8 +465,9 @@ def _dual_lanes(
         ratio = jnp.where(cand, d / jnp.where(cand, sg * a, 1.0), jnp.inf)
         rmin = jnp.min(ratio)
         ties = ratio <= rmin + 1e-12 * (1.0 + jnp.abs(rmin))
-        # the largest pivot among the ties, or under Bland's rule the first tie (one arg-max for both)
-        j = _argmax0(jnp.where(ties, jnp.where(bland, -iota_n, jnp.abs(a)), -jnp.inf))
+        # the largest pivot among the ties, or under Bland's rule the first tie (one packed arg-max for both:
+        # pivots that differ from the largest in the low bits only count as ties, the first of them enters)
+        j = _argmax_packed(jnp.where(ties, jnp.where(bland, 1.0, jnp.abs(a)), -1.0))
 
         finish_opt, finish_inf, finish_cap, pivoting = _dual_outcome(k < K, any_inf, rmin, itk, max_iter)
 
@@ -539,7 +557,6 @@ def _dual_chunk(
     row_idx1 = jnp.arange(R + 1, dtype=jnp.int32)[:, None]
     lane = jnp.arange(P)
     iota_k = jnp.arange(K, dtype=jnp.int32)[:, None]
-    iota_n = jnp.arange(N, dtype=dtype)
     Gs = jnp.transpose(G / scale[:, :, None], (1, 2, 0))  # (R, N, P)
     ts = jnp.transpose(t / scale[:, None, :], (2, 1, 0))  # (R, K, P)
     eye = jnp.broadcast_to(jnp.eye(R, dtype=dtype)[:, :, None], (R, R, P))
@@ -576,8 +593,9 @@ def _dual_chunk(
         ratio = jnp.where(cand, d / jnp.where(cand, sg[None, :] * a, 1.0), jnp.inf)
         rmin = jnp.min(ratio, axis=0)
         ties = ratio <= rmin[None, :] + 1e-12 * (1.0 + jnp.abs(rmin[None, :]))
-        # the largest pivot among the ties, or under Bland's rule the first tie (one arg-max for both)
-        j = _argmax0(jnp.where(ties, jnp.where(bland[None, :], -iota_n[:, None], jnp.abs(a)), -jnp.inf))
+        # the largest pivot among the ties, or under Bland's rule the first tie (one packed arg-max for both,
+        # as in ``_dual_lanes``)
+        j = _argmax_packed(jnp.where(ties, jnp.where(bland[None, :], 1.0, jnp.abs(a)), -1.0))
 
         finish_opt, finish_inf, finish_cap, pivoting = _dual_outcome(k < K, any_inf, rmin, itk, max_iter)
 

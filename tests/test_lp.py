@@ -158,6 +158,31 @@ def test_directions_by_blands_rule_alone_against_highs(R, N, K):
                 assert value[p, k] == pytest.approx(ref.fun, rel=1e-7, abs=1e-9)
 
 
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_packed_argmax_is_the_first_largest_candidate(dtype):
+    """``_argmax_packed`` (the ratio test's pick, one max-reduce) gives numpy's first arg-max over the
+    non-negative keys, 0 where there is none, and counts keys that differ only in their low b bits as equal."""
+    import jax
+
+    from afc_jax._lp import _argmax_packed
+
+    rng = np.random.default_rng(11)
+    with jax.enable_x64(dtype == "float64"):
+        for n, cols in ((1, 5), (7, 40), (64, 40), (152, 40)):
+            key = rng.exponential(size=(n, cols)).astype(dtype)
+            key[rng.random((n, cols)) < 0.4] = -1.0  # not candidates
+            key[:, ::7] = -1.0  # columns without any candidate
+            key[n // 2, 1::5] = key[0, 1::5] = 3.0  # exact ties: the first index wins
+            want = np.where((key >= 0).any(0), np.argmax(np.where(key >= 0, key, -np.inf), axis=0), 0)
+            np.testing.assert_array_equal(np.asarray(_argmax_packed(jax.numpy.asarray(key))), want)
+            np.testing.assert_array_equal(np.asarray(_argmax_packed(jax.numpy.asarray(key[:, 2]))), want[2])
+        p = 52 if dtype == "float64" else 23
+        key = np.array([0.5, 1.0, 0.0, 1.0 * (1 + 2.0 ** (2 - p)), -1.0, 0.2, 0.3, 0.1], dtype)  # b = 3
+        assert int(_argmax_packed(jax.numpy.asarray(key))) == 1  # only the low 3 bits differ: equal
+        key[3] = 1.0 * (1 + 2.0 ** (3 - p))
+        assert int(_argmax_packed(jax.numpy.asarray(key))) == 3
+
+
 def test_directions_checks_catch_a_wrong_tableau_decision():
     """Tolerances that make the tableau decide wrongly give NUMERICAL (no verdict), never a wrong one:
     a loose feasibility tolerance accepts negative basic values (the residual check fails), a loose pivot
