@@ -134,8 +134,9 @@ def test_directions_against_highs(R, N, K):
 def test_directions_by_blands_rule_alone_against_highs(R, N, K):
     """Bland's rule from the first pivot (``bland_after=0``) gives HiGHS's verdicts and values, with no
     program left at the cap: each step picks the leaving row and the entering column of either rule with
-    one arg-max (minus the index as the key under Bland's rule). The small shape is solved in fixed chunks
-    here (loops kernel by kernel), the large one in refilled lanes."""
+    one arg-max (under Bland's rule the key is minus the row's variable index, and every tie the same key,
+    so the first enters). The small shape is solved in fixed chunks here (loops kernel by kernel), the large
+    one in refilled lanes."""
     import jax
 
     from afc_jax._lp import fixed_chunks, simplex_directions
@@ -173,6 +174,8 @@ def test_packed_argmax_is_the_first_largest_candidate(dtype):
             key[rng.random((n, cols)) < 0.4] = -1.0  # not candidates
             key[:, ::7] = -1.0  # columns without any candidate
             key[n // 2, 1::5] = key[0, 1::5] = 3.0  # exact ties: the first index wins
+            key[:, 3::5] = -1.0
+            key[-1, 3::5] = -0.0  # the only candidate there: a key of 0 counts, -0.0 too
             want = np.where((key >= 0).any(0), np.argmax(np.where(key >= 0, key, -np.inf), axis=0), 0)
             np.testing.assert_array_equal(np.asarray(_argmax_packed(jax.numpy.asarray(key))), want)
             np.testing.assert_array_equal(np.asarray(_argmax_packed(jax.numpy.asarray(key[:, 2]))), want[2])
