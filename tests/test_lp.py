@@ -117,12 +117,17 @@ def test_directions_against_highs(R, N, K):
     G, t = _directions_programs(rng, 60, K, R, N)
     with jax.enable_x64(True):
         res = jax.jit(simplex_directions)(np.asarray(G, np.float64), np.asarray(t, np.float64))
+    assert np.asarray(res.status).shape == (60, K)
+    _assert_highs_answers(G, t, res)
+
+
+def _assert_highs_answers(G, t, res):
+    """Every answer of ``simplex_directions`` is a verdict, HiGHS's, with HiGHS's value where optimal."""
     status, value = np.asarray(res.status), np.asarray(res.value)
-    assert status.shape == (60, K)
     assert set(np.unique(status)) <= {OPTIMAL, INFEASIBLE}
     for p in range(len(G)):
-        for k in range(K):
-            ref = linprog(np.ones(N), A_eq=G[p], b_eq=t[p, k], bounds=(0, None), method="highs")
+        for k in range(t.shape[1]):
+            ref = linprog(np.ones(G.shape[2]), A_eq=G[p], b_eq=t[p, k], bounds=(0, None), method="highs")
             assert (ref.status == 0) == (status[p, k] == OPTIMAL), (p, k)
             if ref.status == 0:
                 assert value[p, k] == pytest.approx(ref.fun, rel=1e-7, abs=1e-9)
@@ -147,16 +152,9 @@ def test_directions_by_blands_rule_alone_against_highs(R, N, K):
     with jax.enable_x64(True):
         res = simplex_directions(np.asarray(G, np.float64), np.asarray(t, np.float64), bland_after=0)
         steep = simplex_directions(np.asarray(G, np.float64), np.asarray(t, np.float64))
-    status, value = np.asarray(res.status), np.asarray(res.value)
-    assert set(np.unique(status)) <= {OPTIMAL, INFEASIBLE}
-    np.testing.assert_array_equal(status, np.asarray(steep.status))
+    np.testing.assert_array_equal(np.asarray(res.status), np.asarray(steep.status))
     assert not np.array_equal(np.asarray(res.iterations), np.asarray(steep.iterations))  # another path
-    for p in range(len(G)):
-        for k in range(K):
-            ref = linprog(np.ones(N), A_eq=G[p], b_eq=t[p, k], bounds=(0, None), method="highs")
-            assert (ref.status == 0) == (status[p, k] == OPTIMAL), (p, k)
-            if ref.status == 0:
-                assert value[p, k] == pytest.approx(ref.fun, rel=1e-7, abs=1e-9)
+    _assert_highs_answers(G, t, res)
 
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])
