@@ -5,8 +5,11 @@ All functions act on one contact; vmap them for many.
 
 from __future__ import annotations
 
+import functools
+
 import jax.numpy as jnp
-from jaxtyping import Array, ArrayLike, Float
+import numpy as np
+from jaxtyping import Array, ArrayLike, Float, Int
 
 
 def model_sizes(dim: int, friction_edges: int = 2) -> tuple[int, int, int]:
@@ -86,16 +89,34 @@ def tangent_basis(n: Float[Array, 3]) -> tuple[Float[Array, 3], Float[Array, 3]]
     return t1, jnp.cross(n, t1)
 
 
-def cone_edges(n: Float[ArrayLike, " d"], mu: Float[ArrayLike, ""], h: int) -> Float[Array, "d h"]:
+def cone_edges(
+    n: Float[ArrayLike, " d"], mu: Float[ArrayLike, ""], h: int, count: Int[ArrayLike, ""] | None = None
+) -> Float[Array, "d h"]:
     """Edge vectors of the linearised friction cone, as columns (eq 5), on the cone's boundary.
 
-    2D: n + mu t, n - mu t with t = perp(n) (h is ignored). 3D: n + mu (cos(2 pi k/h) t1 + sin(2 pi k/h) t2),
-    k = 0..h-1. ``n`` must be a unit vector.
+    2D: n + mu t, n - mu t with t = perp(n) (h and ``count`` are ignored). 3D: n + mu (cos(2 pi k/h) t1 +
+    sin(2 pi k/h) t2), k = 0..h-1. With ``count`` (a traced integer, at most h): the pyramid of ``count``
+    edges in the first ``count`` columns and zero columns after them (a batch of scenes whose pyramids have
+    different edge counts shares one shape; a zero column adds nothing to a cone). ``n`` must be a unit vector.
     """
     if n.shape[0] == 2:
         t = perp(n)
         return jnp.stack([n + mu * t, n - mu * t], axis=1)
     t1, t2 = tangent_basis(n)
-    ang = 2.0 * jnp.pi * jnp.arange(h, dtype=n.dtype) / h
-    tang = jnp.cos(ang)[None, :] * t1[:, None] + jnp.sin(ang)[None, :] * t2[:, None]
-    return n[:, None] + mu * tang
+    if count is None:
+        ang = 2.0 * jnp.pi * jnp.arange(h, dtype=n.dtype) / h
+        tang = jnp.cos(ang)[None, :] * t1[:, None] + jnp.sin(ang)[None, :] * t2[:, None]
+        return n[:, None] + mu * tang
+    cos, sin = (jnp.asarray(x, n.dtype)[count] for x in _angle_tables(h))
+    tang = cos[None, :] * t1[:, None] + sin[None, :] * t2[:, None]
+    return (n[:, None] + mu * tang) * (jnp.arange(h) < count).astype(n.dtype)[None, :]
+
+
+@functools.cache
+def _angle_tables(h: int) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of 2 pi k / c, (h + 1, h): row c for a pyramid of c edges (zero for k >= c)."""
+    c = np.arange(h + 1)[:, None]
+    k = np.arange(h)[None, :]
+    ang = 2.0 * np.pi * k / np.maximum(c, 1)
+    inside = k < c
+    return np.where(inside, np.cos(ang), 0.0), np.where(inside, np.sin(ang), 0.0)

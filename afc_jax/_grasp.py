@@ -58,12 +58,13 @@ def build_DB(scene: SceneBatch) -> Float[Array, "Kc Mq"]:
 
 
 def contact_edges(scene: SceneBatch) -> Float[Array, "K c h"]:
-    """Friction-cone edges of every contact (fingers first, then object contacts), zero when padded."""
+    """Friction-cone edges of every contact (fingers first, then object contacts), zero when padded (a
+    contact, or the edges after the scene's own ``edges`` of a 3D batch padded to ``friction_edges``)."""
     _, _, h = sizes(scene)
     normals = jnp.concatenate([scene.finger_normals, scene.contact_normals], axis=0)
     mu = jnp.concatenate([scene.finger_mu, scene.contact_mu], axis=0)
     mask = jnp.concatenate([scene.finger_mask, scene.contact_mask], axis=0)
-    E = jax.vmap(cone_edges, in_axes=(0, 0, None))(normals, mu, h)
+    E = jax.vmap(cone_edges, in_axes=(0, 0, None, None))(normals, mu, h, scene.edges)
     return E * mask[:, None, None].astype(E.dtype)
 
 

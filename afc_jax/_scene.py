@@ -400,7 +400,10 @@ class SceneBatch:
     """A batch of scenes of one padded shape: leading batch axes ``*b`` (none for the one scene a builder
     sees under ``jax.vmap``); sizes are static fields. Arrays are numpy on the host, jax inside jit.
 
-    Padded objects, fingers and object contacts carry ``*_mask == False`` and change no verdict.
+    Padded objects, fingers and object contacts carry ``*_mask == False`` and change no verdict. ``edges``:
+    each 3D scene's own pyramid edges (``friction_edges`` of its JSON, at most the batch's
+    ``friction_edges``; the columns after them are zero, so scenes of several edge counts share one
+    compiled shape); None: every scene has ``friction_edges``. 2D scenes have 2 edges per contact.
     """
 
     positions: Float[ArrayLike, "*b M d"]
@@ -419,6 +422,7 @@ class SceneBatch:
     contact_mask: Bool[ArrayLike, "*b C"]
     dim: int = static()
     friction_edges: int = static()
+    edges: Int[ArrayLike, "*b"] | None = None
 
 
 def bucket_size(x: int) -> int:
@@ -432,16 +436,29 @@ def bucket_size(x: int) -> int:
 
 
 def pack(
-    scenes: Sequence[Scene], *, M: int | None = None, F: int | None = None, C: int | None = None, dtype=np.float64
+    scenes: Sequence[Scene],
+    *,
+    M: int | None = None,
+    F: int | None = None,
+    C: int | None = None,
+    H: int | None = None,
+    dtype=np.float64,
 ) -> SceneBatch:
-    """Stack scenes of one dim (and one ``friction_edges`` in 3D) into a padded :class:`SceneBatch`."""
+    """Stack scenes of one dim into a padded :class:`SceneBatch`: M objects, F fingers, C object contacts
+    and, in 3D, pyramids of H edges (default: the largest of each among the scenes); a 3D scene with fewer
+    ``friction_edges`` gets zero columns after its own edges (``SceneBatch.edges``)."""
     if not scenes:
         raise ValueError("pack: no scenes")
     dim = scenes[0].dim
-    h = scenes[0].edges_per_contact
-    for s in scenes:
-        if s.dim != dim or s.edges_per_contact != h:
-            raise ValueError("pack: all scenes of a batch must share dim and friction_edges; use group()")
+    if any(s.dim != dim for s in scenes):
+        raise ValueError("pack: all scenes of a batch must share dim; use group()")
+    own = np.fromiter((s.edges_per_contact for s in scenes), np.int32, len(scenes))
+    h = 2 if dim == 2 else int(own.max()) if H is None else int(H)
+    if dim == 3 and not 3 <= h <= 64:
+        raise ValueError(f"pack: H must be from 3 to 64, got {H!r}")
+    if own.max() > h:
+        b = int(np.argmax(own > h))
+        raise ValueError(f"pack: scene {b} has friction_edges {own[b]}, more than the padding H = {h}")
     sizes = {
         "m": np.fromiter((len(s.positions) for s in scenes), np.int64, len(scenes)),
         "n": np.fromiter((len(s.finger_points) for s in scenes), np.int64, len(scenes)),
@@ -474,13 +491,14 @@ def pack(
         a[mask][b, j] = True
         for name in fields:
             a[name][b, j] = np.concatenate([getattr(s, name) for s in scenes])
+    a["edges"] = own
     return _batch(a, dim, h, dtype)
 
 
 def blank_batch(dim: int, h: int, B: int, M: int, F: int, C: int, dtype=np.float64) -> SceneBatch:
     """A batch of ``B`` empty slots with the arrays' shapes and dtypes of ``pack(..., M=M, F=F, C=C)`` for
     scenes of this ``dim`` and ``edges_per_contact`` ``h`` (every mask False): names a compiled shape."""
-    return _batch(_blank(B, dim, M, F if F + C else 1, C), dim, h, dtype)
+    return _batch(dict(_blank(B, dim, M, F if F + C else 1, C), edges=np.full(B, h, np.int32)), dim, h, dtype)
 
 
 def _blank(B: int, d: int, M: int, F: int, C: int) -> dict[str, np.ndarray]:
@@ -519,12 +537,17 @@ def _pow2(x: int, low: int) -> int:
     return max(low, 1 << max(x - 1, 0).bit_length()) if x > 0 else 0
 
 
+def coarse_edges(dim: int, h: int) -> int:
+    """A 3D pyramid's edges rounded up to 4, 8, 16, 32 or 64 (:func:`coarse_key`); 2 in 2D."""
+    return h if dim == 2 else _pow2(h, 4)
+
+
 def coarse_key(key: tuple) -> tuple:
-    """A padded shape rounded up to few values (objects 1, 2, 4, ...; fingers 4, 8, 16, ...; object contacts
-    0, 2, 4, ...): what small calls use, so that a loop of ``check`` over scenes of many sizes compiles
-    a handful of times."""
+    """A padded shape rounded up to few values (3D pyramid edges 4, 8, 16, 32, 64; objects 1, 2, 4, ...;
+    fingers 4, 8, 16, ...; object contacts 0, 2, 4, ...): what small calls use, so that a loop of ``check``
+    over scenes of many sizes compiles a handful of times."""
     dim, h, M, F, C = key
-    return (dim, h, _pow2(M, 1), _pow2(F, 4), _pow2(C, 2))
+    return (dim, coarse_edges(dim, h), _pow2(M, 1), _pow2(F, 4), _pow2(C, 2))
 
 
 SECONDS_PER_WORK = 4e-10
@@ -578,13 +601,13 @@ def group(scenes: Sequence, *, min_group: int = 512) -> dict[tuple, list[int]]:
     """Group scene indices by padded shape key ``(dim, edges, M, F, C)`` (scenes: anything with the
     :class:`Scene` attributes ``dim``, ``edges_per_contact``, ``m``, ``n`` and ``r``).
 
-    Sizes are bucketed (:func:`bucket_size`); then buckets of one (dim, edges) are merged, the merge that
-    costs least first, for as long as the time it adds to solving their scenes at the larger, elementwise
-    maximum shape (:func:`solve_seconds`) is below the compilation it saves (``COMPILE_SECONDS``). So a
-    file of many small mixed scenes compiles a few times, a large uniform batch keeps its tight shape, and
-    a small scene does not pay for the largest one when there are many of them. A call with fewer than
-    ``min_group`` scenes in all uses the coarse shapes of :func:`coarse_key` (a loop of ``check`` over
-    scenes of many sizes compiles a handful of times).
+    Sizes are bucketed (:func:`bucket_size`); then buckets of one dim are merged, the merge that costs
+    least first, for as long as the time it adds to solving their scenes at the larger, elementwise
+    maximum shape (:func:`solve_seconds`; in 3D the larger pyramid too, ``SceneBatch.edges``) is below the
+    compilation it saves (``COMPILE_SECONDS``). So a file of many small mixed scenes compiles a few times,
+    a large uniform batch keeps its tight shape, and a small scene does not pay for the largest one when
+    there are many of them. A call with fewer than ``min_group`` scenes in all uses the coarse shapes of
+    :func:`coarse_key` (a loop of ``check`` over scenes of many sizes compiles a handful of times).
     """
     exact: dict[tuple, list[int]] = {}
     for k, s in enumerate(scenes):
@@ -594,7 +617,7 @@ def group(scenes: Sequence, *, min_group: int = 512) -> dict[tuple, list[int]]:
         out: dict[tuple, list[int]] = {}
         heads: dict[tuple, list[tuple]] = {}
         for key in exact:
-            heads.setdefault(key[:2], []).append(key)
+            heads.setdefault((key[0], coarse_edges(*key[:2])), []).append(key)
         for head, keys in heads.items():
             merged = coarse_key(head + tuple(max(k[i] for k in keys) for i in (2, 3, 4)))
             out[merged] = sorted(i for k in keys for i in exact[k])
@@ -606,7 +629,7 @@ def group(scenes: Sequence, *, min_group: int = 512) -> dict[tuple, list[int]]:
     def merge_cost(ki, ni, kj, nj):
         got = pairs.get((ki, ni, kj, nj))
         if got is None:
-            km = ki[:2] + tuple(max(ki[d], kj[d]) for d in (2, 3, 4))
+            km = ki[:1] + tuple(max(ki[d], kj[d]) for d in (1, 2, 3, 4))
             got = pairs[ki, ni, kj, nj] = (cost(km, ni + nj) - cost(ki, ni) - cost(kj, nj), km)
         return got
 
@@ -615,7 +638,7 @@ def group(scenes: Sequence, *, min_group: int = 512) -> dict[tuple, list[int]]:
         for i in range(len(groups)):
             for j in range(i + 1, len(groups)):
                 (ki, ii), (kj, ij) = groups[i], groups[j]
-                if ki[:2] != kj[:2]:
+                if ki[0] != kj[0]:
                     continue
                 extra, km = merge_cost(ki, len(ii), kj, len(ij))
                 if extra < COMPILE_SECONDS and (best is None or extra < best[0]):

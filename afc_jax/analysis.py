@@ -270,7 +270,7 @@ class Analyser:
         dim, h, M, F, C = key
         chunk = [self.scenes[j] for j in part]
         chunk += [chunk[0]] * (size - len(part))  # same shape
-        return part, pack(chunk, M=M, F=F, C=C)
+        return part, pack(chunk, M=M, F=F, C=C, H=h)
 
     def _distance_batches(self, idx: list[int]):
         """``(part, batch, split)`` for the distances of ``scenes[idx]``: grouped by their first-pass chunk

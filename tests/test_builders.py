@@ -140,3 +140,48 @@ def test_pack_names_the_scene_larger_than_the_padding():
     s = scenes[big]
     with pytest.raises(ValueError, match=rf"pack: scene {big} has \(m, n, r\) = \({s.m}, {s.n}, {s.r}\)"):
         afc_jax.pack(scenes, F=small)
+
+
+def test_pyramids_of_several_sizes_in_one_batch_keep_their_own_edges_and_answers():
+    """3D scenes with pyramids of 3 to 16 edges packed into one batch of 16-edge pyramids (as the drivers
+    pack a group whose scenes differ in ``friction_edges``): each contact's columns after the scene's own
+    edges are zero, the others are the independent numpy construction's, and verdicts and values equal
+    those of each scene packed alone at its own edges, and HiGHS's verdicts."""
+    from afc_jax._afc import analyse_batch_impl
+    from highs_oracle import oracle
+
+    rng = np.random.default_rng(11)
+    dicts = [gen.random_scene(rng, 3, int(rng.integers(1, 4)), int(rng.integers(3, 9)), friction_edges=h)
+             for h in (3, 4, 5, 6, 7, 8, 12, 16) for _ in range(3)]  # fmt: skip
+    scenes = [afc_jax.parse_scene(d) for d in dicts]
+    M, F, C = (max(getattr(s, k) for s in scenes) for k in ("m", "n", "r"))
+    run = jax.jit(analyse_batch_impl)
+    with jax.enable_x64(True):
+        batch = afc_jax.pack(scenes, M=M, F=F, C=C, H=16)
+        assert batch.friction_edges == 16 and np.asarray(batch.edges).tolist() == [s.friction_edges for s in scenes]
+        mats = afc_jax.grasp_matrices(batch)
+        res = jax.device_get(run(batch))
+        for b, (d, s) in enumerate(zip(dicts, scenes)):
+            h = s.friction_edges
+            W = np.asarray(mats.D_B[b].T @ mats.V[b])[: 6 * s.m].reshape(6 * s.m, F + C, 16)
+            assert np.abs(W[:, :, h:]).max(initial=0) == 0  # the padded edges: zero columns
+            own = np.concatenate([W[:, : s.n, :h], W[:, F : F + s.r, :h]], axis=1).reshape(6 * s.m, -1)
+            np.testing.assert_allclose(own, matrices(d)["W"], atol=1e-12)
+            alone = jax.device_get(run(afc_jax.pack([s], M=M, F=F, C=C)))
+            for name in ("first_per_object", "first_decided", "second_kind", "second_decided"):
+                np.testing.assert_array_equal(getattr(res, name)[b], getattr(alone, name)[0], err_msg=f"{b} {name}")
+            for name in ("z_first", "z_second"):
+                np.testing.assert_allclose(getattr(res, name)[b], getattr(alone, name)[0], rtol=1e-9, err_msg=name)
+            ref = oracle(d)
+            assert res.first_per_object[b, : s.m].tolist() == ref["per_object"], b
+            assert bool(res.second_kind[b]) == ref["second_kind"], b
+
+
+def test_pack_names_the_scene_whose_pyramid_is_larger_than_the_padding():
+    rng = np.random.default_rng(3)
+    scenes = [afc_jax.parse_scene(gen.random_scene(rng, 3, 2, 4, friction_edges=h)) for h in (4, 12, 6)]
+    assert afc_jax.pack(scenes).friction_edges == 12
+    with pytest.raises(ValueError, match="pack: scene 1 has friction_edges 12, more than the padding H = 8"):
+        afc_jax.pack(scenes, H=8)
+    with pytest.raises(ValueError, match="pack: all scenes of a batch must share dim"):
+        afc_jax.pack(scenes + [afc_jax.parse_scene(gen.paper_case(3))])

@@ -255,7 +255,9 @@ def test_the_shape_with_the_most_work_is_solved_first():
 
     small = [_Sizes(2, 2, 1, 3, 0)] * 600  # many cheap 2D scenes, first in the file
     large = [_Sizes(3, 8, 4, 12, 3)] * 40  # few large 3D ones: more work in all
-    mid = [_Sizes(3, 4, 2, 6, 1)] * 30  # 4-edge cones: a group of its own
+    # 4-edge cones, so many that solving them at the large scenes' shape (8 edges and more of everything)
+    # would cost more than a compilation: a group of their own
+    mid = [_Sizes(3, 4, 2, 6, 1)] * 700
     scenes = small + mid + large
     groups = group(scenes)
     work = {k: len(v) * solve_seconds(k) for k, v in groups.items()}
@@ -497,3 +499,44 @@ def test_a_dataclass_output_keeps_its_static_fields_through_the_recipe():
     assert len(leaves) == len(recipe["keys"]) and "dim" not in recipe["keys"]
     for name in recipe["keys"]:
         np.testing.assert_array_equal(getattr(back, name), getattr(batch, name))
+
+
+def test_pyramids_of_several_sizes_share_few_shapes(monkeypatch):
+    """3D scenes whose ``friction_edges`` differ share padded shapes (``SceneBatch.edges``): a small call
+    rounds the edges up to 4, 8 or 16 (``_scene.coarse_key``), a large one merges edge counts where solving
+    at the larger costs less than a compilation and keeps them apart where it costs more; and a library
+    call over scenes with 3 to 16 edges compiles one analysis per coarse shape, with HiGHS's verdicts."""
+    import jax
+    import numpy as np
+
+    import afc_jax
+    import afc_jax.analysis as an
+    from afc_jax import generate as gen
+    from afc_jax._scene import group, solve_seconds
+    from afc_jax.analysis import _Sizes
+    from highs_oracle import oracle
+
+    small = [_Sizes(3, h, 2, 6, 1) for h in range(3, 17) for _ in range(10)]
+    assert sorted(key[1] for key in group(small)) == [4, 8, 16]
+    cheap = [_Sizes(3, 6, 2, 6, 1)] * 600 + [_Sizes(3, 12, 2, 6, 1)] * 600
+    dear = [_Sizes(3, 6, 4, 14, 3)] * 600 + [_Sizes(3, 12, 4, 14, 3)] * 600
+    assert 600 * (solve_seconds((3, 12, 4, 16, 3)) - solve_seconds((3, 6, 4, 16, 3))) > 1.0  # a compilation
+    assert list(group(cheap)) == [(3, 12, 2, 6, 1)]
+    assert sorted(group(dear)) == [(3, 6, 4, 16, 3), (3, 12, 4, 16, 3)]
+
+    keys = []
+    get = an._analyse_job._get
+
+    def record(args, static):
+        keys.append(an._analyse_job._key(*jax.tree.flatten(args), static))
+        return get(args, static)
+
+    monkeypatch.setattr(an._analyse_job, "_get", record)
+    rng = np.random.default_rng(8)
+    dicts = [gen.random_scene(rng, 3, 2, int(rng.integers(3, 7)), friction_edges=h) for h in (3, 5, 6, 7, 8, 4)]
+    rows = afc_jax.analyse(dicts, distances=False)
+    assert len(set(keys)) == 2  # edges 4 (3 and 4) and 8 (5 to 8)
+    for d, row in zip(dicts, rows):
+        ref = oracle(d)
+        assert row["first_kind"]["per_object"] == ref["per_object"]
+        assert row["second_kind"]["holds"] == ref["second_kind"]

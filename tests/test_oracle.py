@@ -141,7 +141,7 @@ def test_stopping_at_the_first_infeasible_direction_changes_no_verdict_and_no_qu
     run = jax.jit(analyse_batch_impl, static_argnames="all_directions")
     with jax.enable_x64(True):
         for key, idx in group(scenes).items():  # few coarse shapes (fewer than 512 scenes)
-            batch = pack([scenes[k] for k in idx], M=key[2], F=key[3], C=key[4])
+            batch = pack([scenes[k] for k in idx], M=key[2], F=key[3], C=key[4], H=key[1])
             full, stop = run(batch), run(batch, all_directions=False)
             for name in same:
                 np.testing.assert_array_equal(np.asarray(getattr(stop, name)), np.asarray(getattr(full, name)), name)

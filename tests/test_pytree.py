@@ -22,7 +22,7 @@ def batch():
 
 def test_arrays_are_leaves_and_sizes_are_static(batch):
     leaves, tree = jax.tree.flatten(batch)
-    assert len(leaves) == 14 and all(isinstance(x, np.ndarray) for x in leaves)
+    assert len(leaves) == 15 and all(isinstance(x, np.ndarray) for x in leaves)  # with each scene's edges
     other = dataclasses.replace(batch, friction_edges=batch.friction_edges + 1)
     assert jax.tree.structure(other) != tree  # a size is part of the structure: another compiled shape
     back = jax.tree.unflatten(tree, leaves)
