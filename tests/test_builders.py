@@ -1,5 +1,7 @@
 """Builders (eqs 1-8, 14) against the independent numpy construction, and their identities."""
 
+import dataclasses
+
 import jax
 import numpy as np
 import pytest
@@ -185,3 +187,21 @@ def test_pack_names_the_scene_whose_pyramid_is_larger_than_the_padding():
         afc_jax.pack(scenes, H=8)
     with pytest.raises(ValueError, match="pack: all scenes of a batch must share dim"):
         afc_jax.pack(scenes + [afc_jax.parse_scene(gen.paper_case(3))])
+
+
+def test_a_batch_without_edge_counts_is_one_of_uniform_pyramids():
+    """A SceneBatch made without ``edges`` (None: every scene has the batch's ``friction_edges``, as a user
+    may build one field by field) gives the cone edges and answers of the packed batch."""
+    from afc_jax._afc import analyse_batch_impl
+    from afc_jax._grasp import contact_edges
+
+    scenes = [afc_jax.parse_scene(s) for s in gen.random_scenes(6, seed=21, dims=(3,))]
+    with jax.enable_x64(True):
+        batch = afc_jax.pack(scenes)
+        plain = dataclasses.replace(batch, edges=None)
+        edges = jax.vmap(contact_edges)
+        np.testing.assert_allclose(np.asarray(edges(plain)), np.asarray(edges(batch)), rtol=1e-14, atol=1e-15)
+        a, b = jax.device_get(analyse_batch_impl(batch)), jax.device_get(analyse_batch_impl(plain))
+    np.testing.assert_array_equal(a.first_per_object, b.first_per_object)
+    np.testing.assert_array_equal(a.second_kind, b.second_kind)
+    np.testing.assert_allclose(a.z_first, b.z_first, rtol=1e-9)
