@@ -29,6 +29,17 @@ def machine() -> str:
     )
 
 
+def write_campaign(out: str | Path, summary: dict, bad: list[dict]) -> None:
+    """A campaign's ``summary.json`` in ``out``, and ``disagreements.jsonl`` with the scenes where ``bad``
+    has any (removed where it has none)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "disagreements.jsonl").unlink(missing_ok=True)
+    if bad:
+        (out / "disagreements.jsonl").write_text("".join(json.dumps(b) + "\n" for b in bad))
+
+
 def run_spec(
     spec: dict | str | Path, name: str, *, slices: dict | None = None, samples: int = 100, keep_npz_mb: float = 2.0
 ) -> dict:

@@ -29,6 +29,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +38,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "sweeps"))
 
-from _common import machine  # noqa: E402
-from highs_oracle import OracleUnknown, oracle  # noqa: E402
+from _common import machine, write_campaign  # noqa: E402
+from highs_oracle import judge, report_key  # noqa: E402
 
 OUT = ROOT / "results" / "oracle_campaign"
 
@@ -119,10 +120,6 @@ def moved(rng, scene: dict, R, s: float, k: float, offset) -> dict:
     return out
 
 
-def key(rep: dict) -> tuple:
-    return (rep["first_kind"], tuple(rep["per_object"]), rep["second_kind"])
-
-
 def campaign(count: int, large: bool, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     judged, checked = [], []
@@ -146,28 +143,15 @@ def campaign(count: int, large: bool, seed: int) -> dict:
         raise RuntimeError(f"afc-jax check failed ({run.returncode}): {run.stderr[-2000:]}")
     rows = [json.loads(line) for line in run.stdout.splitlines() if line.strip()]
     assert len(rows) == count, (len(rows), count)
-    errors, undecided, close, robust, agree, disagree = [], 0, 0, 0, 0, []
+    errors, counts, disagree = [], Counter(), []
     for j, (scene, row) in enumerate(zip(judged, rows)):
         if row.get("error"):
             errors.append({"index": j, "error": row["error"]})
             continue
-        ours = (row["first_kind"]["holds"], tuple(row["first_kind"]["per_object"]), row["second_kind"]["holds"])
-        if None in (ours[0], ours[2], *ours[1]):
-            undecided += 1
-            continue
-        try:
-            ref = key(oracle(scene))
-            if not ref == key(oracle(scene, 0.97)) == key(oracle(scene, 1.03)):
-                close += 1
-                continue
-        except OracleUnknown:
-            close += 1
-            continue
-        robust += 1
-        if ours == ref:
-            agree += 1
-        else:
-            disagree.append({"index": j, "afc_jax": ours, "highs": ref, "scene": checked[j], "in_si": scene})
+        verdict, ref = judge(row, scene)
+        counts[verdict] += 1
+        if verdict == "disagree":
+            disagree.append({"index": j, "afc_jax": report_key(row), "highs": ref, "scene": checked[j], "in_si": scene})
     held = [r for r in rows if not r.get("error")]
     return {
         "scenes": count,
@@ -178,10 +162,10 @@ def campaign(count: int, large: bool, seed: int) -> dict:
         "fingers_max": max(len(sc["fingers"]) for sc in judged),
         "check_seconds": round(seconds, 2),
         "errors": errors,
-        "undecided": undecided,
-        "close_calls_not_counted": close,
-        "robust": robust,
-        "agree": agree,
+        "undecided": counts["undecided"],
+        "close_calls_not_counted": counts["close"],
+        "robust": counts["agree"] + counts["disagree"],
+        "agree": counts["agree"],
         "disagree": len(disagree),
         "first_kind_holds": sum(r["first_kind"]["holds"] is True for r in held),
         "second_kind_holds": sum(r["second_kind"]["holds"] is True for r in held),
@@ -205,18 +189,13 @@ def main(argv=None) -> int:
             bad += row.pop("_disagreements")
             rows.append(row)
             print(json.dumps({k: v for k, v in row.items() if k != "errors"}), flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     summary = {
         "command": " ".join(["python sweeps/oracle_campaign.py", *(argv if argv is not None else sys.argv[1:])]),
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "rows": rows,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (out / "disagreements.jsonl").unlink(missing_ok=True)
-    if bad:
-        (out / "disagreements.jsonl").write_text("".join(json.dumps(b) + "\n" for b in bad))
+    write_campaign(args.out, summary, bad)
     return 1 if bad or any(r["undecided"] for r in rows) else 0
 
 

@@ -27,6 +27,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -36,8 +37,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "sweeps"))
 
 import afc_jax  # noqa: E402
-from _common import machine  # noqa: E402
-from highs_oracle import OracleUnknown, oracle  # noqa: E402
+from _common import machine, write_campaign  # noqa: E402
+from highs_oracle import judge, report_key  # noqa: E402
 
 OUT = ROOT / "results" / "shape_campaign"
 
@@ -137,14 +138,6 @@ def moved(scene: dict, s: float, rho: float, offset, angle: float = 0.0) -> dict
     return out
 
 
-def _verdicts(row: dict) -> tuple:
-    return (row["first_kind"]["holds"], tuple(row["first_kind"]["per_object"]), row["second_kind"]["holds"])
-
-
-def _key(rep: dict) -> tuple:
-    return (rep["first_kind"], tuple(rep["per_object"]), rep["second_kind"])
-
-
 def _check(scenes: list[dict], tmp: Path, name: str) -> list[dict]:
     path = tmp / f"{name}.jsonl"
     path.write_text("".join(json.dumps(sc) + "\n" for sc in scenes))
@@ -182,35 +175,21 @@ def campaign(count: int, seed: int) -> tuple[dict, list[dict]]:
             other = [moved(sc, s, rho, offset[: sc["dim"]], angle if sc["dim"] == 2 else 0.0) for sc in scenes]
             runs.append(_check(other, Path(tmp), f"variant{j}"))
     seconds = time.perf_counter() - t0
-    errors, varies, undecided, close, robust, agree, bad = [], 0, 0, 0, 0, 0, []
+    errors, varies, counts, bad = [], 0, Counter(), []
     for j, scene in enumerate(scenes):
         rows = [run[j] for run in runs]
         if any(r.get("error") for r in rows):
             errors.append({"index": j, "errors": [r.get("error") for r in rows]})
             continue
-        if len({_verdicts(r) for r in rows}) > 1 or len({r["r"] for r in rows}) > 1:
+        if len({report_key(r) for r in rows}) > 1 or len({r["r"] for r in rows}) > 1:
             varies += 1
-            bad.append({"index": j, "why": "varies", "verdicts": [_verdicts(r) for r in rows],
+            bad.append({"index": j, "why": "varies", "verdicts": [report_key(r) for r in rows],
                         "contacts": [r["r"] for r in rows], "scene": scene})  # fmt: skip
             continue
-        ours = _verdicts(rows[0])
-        if None in (ours[0], ours[2], *ours[1]):
-            undecided += 1
-            continue
-        plain = _found_contacts(scene)
-        try:
-            ref = _key(oracle(plain))
-            if not ref == _key(oracle(plain, 0.97)) == _key(oracle(plain, 1.03)):
-                close += 1
-                continue
-        except OracleUnknown:
-            close += 1
-            continue
-        robust += 1
-        if ours == ref:
-            agree += 1
-        else:
-            bad.append({"index": j, "why": "oracle", "afc_jax": ours, "highs": ref, "scene": scene})
+        verdict, ref = judge(rows[0], _found_contacts(scene))
+        counts[verdict] += 1
+        if verdict == "disagree":
+            bad.append({"index": j, "why": "oracle", "afc_jax": report_key(rows[0]), "highs": ref, "scene": scene})
     row = {
         "scenes": count,
         "seed": seed,
@@ -221,10 +200,10 @@ def campaign(count: int, seed: int) -> tuple[dict, list[dict]]:
         "check_seconds_four_files": round(seconds, 2),
         "errors": errors,
         "varies": varies,
-        "undecided": undecided,
-        "close_calls_not_counted": close,
-        "robust": robust,
-        "agree": agree,
+        "undecided": counts["undecided"],
+        "close_calls_not_counted": counts["close"],
+        "robust": counts["agree"] + counts["disagree"],
+        "agree": counts["agree"],
         "disagree": sum(b["why"] == "oracle" for b in bad),
         "first_kind_holds": sum(r["first_kind"]["holds"] is True for r in runs[0] if not r.get("error")),
         "second_kind_holds": sum(r["second_kind"]["holds"] is True for r in runs[0] if not r.get("error")),
@@ -240,18 +219,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     row, bad = campaign(args.scenes, args.seed)
     print(json.dumps({k: v for k, v in row.items() if k not in ("errors", "variants")}), flush=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     summary = {
         "command": " ".join(["python sweeps/shape_campaign.py", *(argv if argv is not None else sys.argv[1:])]),
         "machine": machine(),
         "date": time.strftime("%Y-%m-%d"),
         "summary": row,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-    (out / "disagreements.jsonl").unlink(missing_ok=True)
-    if bad:
-        (out / "disagreements.jsonl").write_text("".join(json.dumps(b) + "\n" for b in bad))
+    write_campaign(args.out, summary, bad)
     return 1 if bad or row["undecided"] or row["errors"] else 0
 
 

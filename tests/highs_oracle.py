@@ -133,6 +133,35 @@ def oracle(scene: dict, mu_scale: float = 1.0, *, all_values: bool = False) -> d
     )
 
 
+def report_key(row: dict) -> tuple:
+    """``(first kind, per object, second kind)`` of an afc_jax report (``afc-jax check --json``'s record)."""
+    return (row["first_kind"]["holds"], tuple(row["first_kind"]["per_object"]), row["second_kind"]["holds"])
+
+
+def robust_key(scene: dict) -> tuple | None:
+    """``(first kind, per object, second kind)`` by HiGHS, or None for a close call: an answer that changes
+    with mu x 0.97 or x 1.03, or that HiGHS could not give (the campaigns do not count those)."""
+    try:
+        keys = [oracle(scene, f) for f in (1.0, 0.97, 1.03)]
+    except OracleUnknown:
+        return None
+    ref, lo, hi = ((o["first_kind"], tuple(o["per_object"]), o["second_kind"]) for o in keys)
+    return ref if ref == lo == hi else None
+
+
+def judge(row: dict, scene: dict) -> tuple[str, tuple | None]:
+    """How an afc_jax report of ``scene`` compares with HiGHS on it: ``("undecided", None)`` where a verdict
+    of the report is null, ``("close", None)`` for a close call (:func:`robust_key`), else ``("agree", ref)``
+    or ``("disagree", ref)`` with HiGHS's ``(first kind, per object, second kind)``."""
+    ours = report_key(row)
+    if None in (ours[0], ours[2], *ours[1]):
+        return "undecided", None
+    ref = robust_key(scene)
+    if ref is None:
+        return "close", None
+    return ("agree" if ours == ref else "disagree"), ref
+
+
 def rank(M: np.ndarray, rtol: float = 1e-9) -> int:
     if M.size == 0:
         return 0

@@ -40,3 +40,19 @@ def test_a_small_campaign_agrees_with_the_oracle(tmp_path):
     assert all(r["undecided"] == 0 and r["disagree"] == 0 and not r["errors"] for r in rows)
     assert sum(r["robust"] for r in rows) >= 10 and rc == 0
     assert not (tmp_path / "disagreements.jsonl").exists()
+
+
+def test_judge_tells_agreement_disagreement_and_undecided_reports_apart():
+    import copy
+
+    from afc_jax import generate as gen
+    from highs_oracle import judge
+
+    scene = gen.paper_case(3)  # both kinds hold, far from a close call
+    row = afc_jax.check(scene)
+    assert judge(row, scene) == ("agree", (True, (True, True, True), True))
+    wrong = copy.deepcopy(row)
+    wrong["second_kind"]["holds"] = False
+    assert judge(wrong, scene) == ("disagree", (True, (True, True, True), True))
+    wrong["first_kind"]["per_object"][1] = None
+    assert judge(wrong, scene) == ("undecided", None)
