@@ -528,14 +528,15 @@ def test_pyramids_of_several_sizes_share_few_shapes(monkeypatch):
     get = an._analyse_job._get
 
     def record(args, static):
-        keys.append(an._analyse_job._key(*jax.tree.flatten(args), static))
+        if not (static.get("careful") or static.get("spare")):  # the first pass (a re-run pass adds shapes)
+            keys.append((args[0].friction_edges, an._analyse_job._key(*jax.tree.flatten(args), static)))
         return get(args, static)
 
     monkeypatch.setattr(an._analyse_job, "_get", record)
     rng = np.random.default_rng(8)
     dicts = [gen.random_scene(rng, 3, 2, int(rng.integers(3, 7)), friction_edges=h) for h in (3, 5, 6, 7, 8, 4)]
     rows = afc_jax.analyse(dicts, distances=False)
-    assert len(set(keys)) == 2  # edges 4 (3 and 4) and 8 (5 to 8)
+    assert len(set(keys)) == 2 and {h for h, _ in keys} == {4, 8}  # edges 4 (3 and 4) and 8 (5 to 8)
     for d, row in zip(dicts, rows):
         ref = oracle(d)
         assert row["first_kind"]["per_object"] == ref["per_object"]
