@@ -217,7 +217,8 @@ def scene_sizes(data: Any) -> tuple[int, int, int, int, int] | None:
         return None
     dim, h = data.get("dim"), data.get("friction_edges", 8)
     objects, fingers, contacts = data.get("objects"), data.get("fingers", []), data.get("object_contacts", [])
-    if type(dim) is not int or dim not in (2, 3) or type(h) is not int:
+    # a pyramid size that validation refuses is no size (it would widen a merged shape, ``group``)
+    if type(dim) is not int or dim not in (2, 3) or type(h) is not int or not 3 <= h <= 64:
         return None
     if not (isinstance(objects, list) and objects and isinstance(fingers, list) and isinstance(contacts, list)):
         return None

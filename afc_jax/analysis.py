@@ -235,10 +235,13 @@ class Analyser:
 
     def _start(self, key: tuple, records: list[int], sizes: list[tuple], size: int, split: bool) -> None:
         """Solve a planned chunk (its scenes' record positions and the sizes it was planned with) in the
-        background now, if every one of its records is the scene it was planned for: a record found invalid,
-        or with other sizes than its JSON gave, leaves its chunk's scenes to ``finish``."""
+        background now, at its planned shape, with the records that are the scenes it was planned for: a
+        record found invalid is left out (its slot padded), and one with other sizes than its JSON gave is
+        left to ``finish`` (a chunk left to ``finish`` whole was planned again there, often at a shape not
+        loaded: a file of 20,000 scenes with one bad one compiled a new shape in its first run)."""
         part = [self._record_scene[p] for p in records]
-        if any(k is None or _sizes_of(self.scenes[k]) != want for k, want in zip(part, sizes)):
+        part = [k for k, want in zip(part, sizes) if k is not None and _sizes_of(self.scenes[k]) == want]
+        if not part:
             return
         part, batch = self._chunk(part, key, size)
         if self._pool is None:

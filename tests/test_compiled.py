@@ -243,6 +243,9 @@ def test_scene_sizes_read_off_the_json_are_those_of_the_validated_scene():
     assert scene_sizes({"dim": 3, "objects": [{}], "object_contacts": "auto"}) is None
     assert scene_sizes({"dim": "3", "objects": [{}]}) is None
     assert scene_sizes({"scene": {"dim": 2, "friction_edges": 12, "objects": [{}], "fingers": [{}]}}) == (2, 2, 1, 1, 0)
+    # a pyramid size validation refuses gives no sizes (it would widen the merged shape of its group)
+    for h in (2, 65):
+        assert scene_sizes({"dim": 3, "friction_edges": h, "objects": [{}]}) is None
 
 
 def test_the_shape_with_the_most_work_is_solved_first():
@@ -416,9 +419,10 @@ sys.exit(rc)
 
 def test_chunks_are_solved_while_the_file_is_read(tmp_path):
     """``afc-jax check`` with stored executables solves each planned chunk in the background as soon as its
-    last scene is read (``Analyser.skip`` keeps invalid records in step with the sizes); chunks with an
-    invalid record or sizes other than their JSON gave are left to ``finish``. The output is the same as a
-    process that solved nothing ahead (the first, with no stored executables)."""
+    last scene is read (``Analyser.skip`` keeps invalid records in step with the sizes); a chunk with an
+    invalid record is solved at its planned shape without it (a scene with other sizes than its JSON gave
+    would be left to ``finish``). The output is the same as a process that solved nothing ahead (the
+    first, with no stored executables)."""
     import json
 
     import numpy as np
@@ -430,7 +434,7 @@ def test_chunks_are_solved_while_the_file_is_read(tmp_path):
     lines[20] = "{not json"
     bad = gen.random_scene(rng, 2, 3, 3)
     bad["fingers"][0]["mu"] = -1.0
-    lines[700] = json.dumps(bad)  # its sizes read off, then found invalid: its chunk is solved in finish
+    lines[700] = json.dumps(bad)  # its sizes read off, then found invalid: its chunk is solved without it
     path = tmp_path / "scenes.jsonl"
     path.write_text("\n".join(lines) + "\n")
     env = dict(os.environ, AFC_JAX_CACHE_DIR=str(tmp_path / "cache"))
@@ -442,7 +446,7 @@ def test_chunks_are_solved_while_the_file_is_read(tmp_path):
         outs.append(r.stdout)
         ahead.append([int(x) for x in r.stderr.split("AHEAD")[1].split()])
     assert ahead[0] == [0, 0]  # nothing stored yet: nothing solved ahead
-    assert ahead[1] == [2, 1]  # of the two chunks, the one without a bad record, solved while the rest was read
+    assert ahead[1] == [2, 2]  # both chunks solved while the rest was read, the second without its bad record
     assert outs[0] == outs[1]
     rows = [json.loads(x) for x in outs[1].splitlines()]
     assert len(rows) == 1100 and sum("error" in x for x in rows) == 2
