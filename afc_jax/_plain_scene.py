@@ -24,7 +24,7 @@ from operator import itemgetter
 import numpy as np
 
 from ._shapes import round_shape, round_shapes
-from ._validate import MAX_MAGNITUDE, MAX_MASS_RATIO, MAX_OFFSET, MIN_POSITIVE
+from ._validate import MAX_MAGNITUDE, MAX_MASS_RATIO, MAX_OFFSET, MIN_POSITIVE, valid_edges
 
 SCENE_KEYS = frozenset(("dim", "friction_edges", "objects", "fingers", "object_contacts", "name", "comment"))
 OBJECT_KEYS = frozenset(("position", "mass", "inertia", "radius", "name"))
@@ -170,7 +170,7 @@ def _row(data) -> tuple | None:
     if not data.keys() <= SCENE_KEYS:
         return None
     dim, h = data.get("dim"), data.get("friction_edges", 8)
-    if type(dim) is not int or dim not in (2, 3) or type(h) is not int or not 3 <= h <= 64:
+    if type(dim) is not int or dim not in (2, 3) or not valid_edges(h):
         return None
     items = _items(data)
     if items is None:

@@ -27,8 +27,10 @@ from ._contacts import kinds_apart, model_sizes, program_shape
 from ._shapes import ROUND, object_mass, parse_shape, round_shape
 from ._validate import (  # noqa: F401  (SceneError and the limits are re-exported)
     MAX_MAGNITUDE,
+    MAX_EDGES,
     MAX_MASS_RATIO,
     MAX_OFFSET,
+    MIN_EDGES,
     MIN_POSITIVE,
     SceneError,
     _check_keys,
@@ -40,6 +42,7 @@ from ._validate import (  # noqa: F401  (SceneError and the limits are re-export
     _show,
     _unit,
     _vector,
+    valid_edges,
 )
 
 
@@ -218,7 +221,7 @@ def scene_sizes(data: Any) -> tuple[int, int, int, int, int] | None:
     dim, h = data.get("dim"), data.get("friction_edges", 8)
     objects, fingers, contacts = data.get("objects"), data.get("fingers", []), data.get("object_contacts", [])
     # a pyramid size that validation refuses is no size (it would widen a merged shape, ``group``)
-    if type(dim) is not int or dim not in (2, 3) or type(h) is not int or not 3 <= h <= 64:
+    if type(dim) is not int or dim not in (2, 3) or not valid_edges(h):
         return None
     if not (isinstance(objects, list) and objects and isinstance(fingers, list) and isinstance(contacts, list)):
         return None
@@ -266,8 +269,8 @@ def parse_scene(data: Any, base_dir: str | Path | None = None) -> Scene:
     if type(dim) is not int or dim not in (2, 3):
         raise SceneError("dim", f"must be the integer 2 or 3, got {_show(dim)}")
     h = data.get("friction_edges", 8)
-    if type(h) is not int or not 3 <= h <= 64:  # checked in 2D too, where cones have their two exact edges
-        raise SceneError("friction_edges", f"must be an integer >= 3 (and <= 64), got {_show(h)}")
+    if not valid_edges(h):  # checked in 2D too, where cones have their two exact edges
+        raise SceneError("friction_edges", f"must be an integer >= {MIN_EDGES} (and <= {MAX_EDGES}), got {_show(h)}")
     fields = plain_fields(data, dim)  # the plain form's fast path: None where the path below must look
     if fields is not None:
         m, n, r = len(fields["masses"]), len(fields["finger_mu"]), len(fields["contact_mu"])
@@ -455,8 +458,8 @@ def pack(
         raise ValueError("pack: all scenes of a batch must share dim; use group()")
     own = np.fromiter((s.edges_per_contact for s in scenes), np.int32, len(scenes))
     h = 2 if dim == 2 else int(own.max()) if H is None else int(H)
-    if dim == 3 and not 3 <= h <= 64:
-        raise ValueError(f"pack: H must be from 3 to 64, got {H!r}")
+    if dim == 3 and not valid_edges(h):
+        raise ValueError(f"pack: H must be from {MIN_EDGES} to {MAX_EDGES}, got {H!r}")
     if own.max() > h:
         b = int(np.argmax(own > h))
         raise ValueError(f"pack: scene {b} has friction_edges {own[b]}, more than the padding H = {h}")

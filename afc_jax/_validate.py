@@ -25,6 +25,12 @@ MAX_MAGNITUDE = 1e100
 MIN_POSITIVE = 1e-100
 MAX_OFFSET = 1e10  # how far from the origin, in the scene's own size, a point may lie (float64 levers)
 MAX_MASS_RATIO = 1e6  # how many times heavier than the lightest object another may be (docs/model.md)
+MIN_EDGES, MAX_EDGES = 3, 64  # a 3D friction pyramid's edges (``friction_edges``)
+
+
+def valid_edges(h) -> bool:
+    """Whether ``h`` is a ``friction_edges`` a scene may give: an integer from MIN_EDGES to MAX_EDGES."""
+    return type(h) is int and MIN_EDGES <= h <= MAX_EDGES
 
 
 def _number(x, where: str, suffix: str = "", *, positive=False, nonneg=False) -> float:
