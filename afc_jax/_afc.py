@@ -5,6 +5,11 @@ For every scene and every direction e in {+e_k, -e_k}:
 - second kind (eq 15):           M_B D_G e = D_B^T V lam,  lam >= 0.  (A V lam = 0 is implied because
   D_O D_G = 0, so those rows are dropped; keeping them changes no feasible set.)
 Each minimises 1^T lam; z(e) is its optimal value (+inf when infeasible) and Q = 1 / max_e z(e).
+
+A verdict alone needs fewer programs: the accelerations a program can give form a convex cone (G lam = t(e)
+with lam >= 0 and t linear in e), so it is the whole space as soon as it holds q + 1 directions that
+positively span it. ``spanning=True`` solves e_1..e_q and -(e_1 + .. + e_q) / sqrt(q) instead of the 2q
+(no Q then).
 """
 
 from __future__ import annotations
@@ -40,12 +45,21 @@ def directions(q: int, dtype=jnp.float64) -> Float[Array, "q2 q"]:
     return jnp.concatenate([eye, -eye], axis=0)
 
 
-def lp_programs(scene: SceneBatch) -> tuple[Float[Array, "M1 R N"], Float[Array, "M1 q2 R"]]:
+def spanning_directions(q: int, dtype=jnp.float64) -> Float[Array, "q1 q"]:
+    """q + 1 unit accelerations that positively span the space: +e_1..+e_q, -(e_1 + .. + e_q) / sqrt(q)."""
+    eye = jnp.eye(q, dtype=dtype)
+    return jnp.concatenate([eye, -jnp.ones((1, q), dtype) / jnp.sqrt(jnp.asarray(q, dtype))], axis=0)
+
+
+def lp_programs(
+    scene: SceneBatch, spanning: bool = False
+) -> tuple[Float[Array, "M1 R N"], Float[Array, "M1 K R"]]:
     """Matrices and right-hand sides of one scene's programs.
 
-    Returns G (M + 1, R, N) and t (M + 1, 2q, R): entries 0..M-1 are the first-kind programs of each
-    object (eq 13), entry M the second-kind program (eq 15). Rows are zero-padded to
-    R = max(q + c C, q M); N = (F + C) h edges. Padded objects get t = 0.
+    Returns G (M + 1, R, N) and t (M + 1, K, R): entries 0..M-1 are the first-kind programs of each
+    object (eq 13), entry M the second-kind program (eq 15), for the K = 2q directions of
+    :func:`directions` (``spanning``: the K = q + 1 of :func:`spanning_directions`). Rows are zero-padded
+    to R = max(q + c C, q M); N = (F + C) h edges. Padded objects get t = 0.
     """
     q, c, h = sizes(scene)
     M = scene.masses.shape[0]
@@ -60,12 +74,12 @@ def lp_programs(scene: SceneBatch) -> tuple[Float[Array, "M1 R N"], Float[Array,
     AV = build_DO(scene) @ MinvW  # (Cc, N)
     Cc = AV.shape[0]
     R = max(q + Cc, q * M)
-    E = directions(q, W.dtype)
+    E = (spanning_directions if spanning else directions)(q, W.dtype)
     mask = scene.object_mask.astype(W.dtype)
 
     G1 = jnp.concatenate([W.reshape(M, q, N), jnp.broadcast_to(AV, (M, Cc, N))], axis=1)
     t1 = jnp.einsum("mab,eb->mea", _mass_blocks(scene), E) * mask[:, None, None]
-    t1 = jnp.concatenate([t1, jnp.zeros((M, 2 * q, Cc), W.dtype)], axis=2)
+    t1 = jnp.concatenate([t1, jnp.zeros((M, E.shape[0], Cc), W.dtype)], axis=2)
     G2 = W
     t2 = (build_MB(scene) @ build_DG(scene) @ E.T).T  # (2q, Mq)
 
@@ -107,10 +121,10 @@ class AFCResult:
     iterations: Int[ArrayLike, " B"]
 
 
-def unit_factors(q: int, d: int, mass, length):
-    """Per direction (2q), the factor that turns a program value of the normalised scene into the scene's
-    units: the mean mass for the d translational directions, mass x length for the rotational ones."""
-    k = jnp.arange(2 * q) % q
+def unit_factors(q: int, d: int, mass, length, K: int | None = None):
+    """Per direction (2q, or the first K), the factor that turns a program value of the normalised scene into
+    the scene's units: the mean mass for the d translational directions, mass x length for the rotational ones."""
+    k = jnp.arange(2 * q if K is None else K) % q
     return jnp.where(k[None, :] < d, mass[:, None], (mass * length)[:, None])  # (B, 2q)
 
 
@@ -158,6 +172,7 @@ def analyse_batch_impl(
     split_kinds: bool = True,
     all_directions: bool = True,
     spare: bool = True,
+    spanning: bool = False,
 ) -> AFCResult:
     """Traceable body of :func:`analyse_batch`. The programs are solved for the normalised scene
     (:func:`afc_jax.normalise`), so verdicts do not depend on units or position. ``split_kinds=False``
@@ -166,10 +181,13 @@ def analyse_batch_impl(
     ``all_directions=False``: a program (an object's, or the group's) stops at its first infeasible direction,
     whose later directions are ``SKIPPED`` (``z`` +inf): the verdicts and Q are the same, for less work.
     ``spare=False``: no in-call re-solve of the programs that end without a verdict (``simplex_directions``);
-    they stay unfinished, for a host driver that solves them again (``afc_jax._driver``)."""
+    they stay unfinished, for a host driver that solves them again (``afc_jax._driver``).
+    ``spanning=True``: verdicts only, from the q + 1 directions of :func:`spanning_directions` (the same
+    verdicts and decisions for fewer programs); ``z_*`` and ``status_*`` are then those directions' (K =
+    q + 1) and every quality field is NaN (not computed)."""
     exact = jax.vmap(scales)(batch)
     batch, sc = jax.vmap(normalise)(batch, exact)
-    G, t = jax.vmap(lp_programs)(batch)  # (B, M+1, R, N), (B, M+1, 2q, R)
+    G, t = jax.vmap(functools.partial(lp_programs, spanning=spanning))(batch)  # (B, M+1, R, N), (B, M+1, K, R)
     B, M1, R, N = G.shape
     nd = t.shape[2]
     M = M1 - 1
@@ -192,14 +210,20 @@ def analyse_batch_impl(
     status = jnp.concatenate([st1.reshape(B, M, nd), st2.reshape(B, 1, nd)], axis=1)
     value = jnp.concatenate([v1.reshape(B, M, nd), v2.reshape(B, 1, nd)], axis=1)
     it = jnp.concatenate([it1.reshape(B, -1), it2.reshape(B, -1)], axis=1)
-    value = value * unit_factors(nd // 2, batch.dim, sc.mass, sc.length)[:, None, :]  # exact: powers of two
+    q = sizes(batch)[0]
+    value = value * unit_factors(q, batch.dim, sc.mass, sc.length, nd)[:, None, :]  # exact: powers of two
     out = afc_from_lp(status, value, batch.object_mask)
     unitless = afc_from_lp(
-        status, value / unit_factors(nd // 2, batch.dim, exact.mass, exact.length)[:, None, :], batch.object_mask
+        status, value / unit_factors(q, batch.dim, exact.mass, exact.length, nd)[:, None, :], batch.object_mask
     )
     out["quality_first_per_object"] = jnp.where(batch.object_mask, out["quality_first_per_object"], 0.0)
     out["quality_first_unitless"] = unitless["quality_first"]
     out["quality_second_unitless"] = unitless["quality_second"]
+    if spanning:  # the values of q + 1 directions are no Q
+        for name in ("quality_first_per_object", "quality_first", "quality_second"):
+            out[name] = jnp.full_like(out[name], jnp.nan)
+        out["quality_first_unitless"] = jnp.full_like(out["quality_first"], jnp.nan)
+        out["quality_second_unitless"] = jnp.full_like(out["quality_second"], jnp.nan)
     rank_DB = rank(jax.vmap(build_DB)(batch), rank_rtol)
     rank_DO = rank(jax.vmap(build_DO)(batch), rank_rtol)
     iters = jnp.sum(it.reshape(B, -1), axis=1).astype(jnp.int32)

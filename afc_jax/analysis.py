@@ -140,16 +140,22 @@ _SUMMARY = (
 _DETAILS = ("z_first", "z_second", "status_first", "status_second", "iterations")
 
 
-def _rows(res: AFCResult, part: list[int], scenes, details: bool = True) -> list[dict]:
+def _rows(res: AFCResult, part: list[int], scenes, details: bool = True, quality: bool = True) -> list[dict]:
     """Per-scene dicts of Python values from a batch result (padding removed). Without ``details`` only
     the fields a report needs are converted (the per-direction arrays are the costly part), plus the
-    LP status codes of scenes with an unfinished program. ``undecided`` counts those programs."""
+    LP status codes of scenes with an unfinished program. ``undecided`` counts those programs. Without
+    ``quality`` (verdicts only) the quality fields are None."""
     st1, st2 = np.asarray(res.status_first), np.asarray(res.status_second)
     undecided = (unfinished(st1).sum(axis=(1, 2)) + unfinished(st2).sum(axis=1)).tolist()
     need1, need2 = st1 != int(OPTIMAL), st2 != int(OPTIMAL)  # once per batch (an IntEnum per scene: 19 us)
     names = _SUMMARY + (_DETAILS if details else ())
+    if not quality:
+        names = tuple(name for name in names if not name.startswith("quality_"))
     per_object = [name for name in _PER_OBJECT if name in names]
     fields = {name: np.asarray(getattr(res, name)).tolist() for name in names}
+    if not quality:
+        fields.update({name: [None] * len(part) for name in _SUMMARY if name.startswith("quality_")})
+        fields["quality_first_per_object"] = [[None] * scenes[k].m for k in part]
     rows = []
     for b, k in enumerate(part):
         row = {name: v[b] for name, v in fields.items()}
@@ -185,12 +191,18 @@ class Analyser:
         details: bool = True,
         distances: bool = True,
         threads: int | None = None,
+        quality: bool = True,
     ):
         if threads is not None and (type(threads) is not int or threads < 1):
             raise ValueError(f"threads: must be a positive integer, got {threads!r}")
+        _check_quality(quality, details, distances)
         self.threads = host_threads() if threads is None else threads
         self.details = details
         self.distances = distances
+        self.quality = quality
+        # verdicts only: each program's q + 1 positively spanning directions instead of its 2q
+        # (``analyse_batch_impl(spanning=True)``); passed only when set, so that the default keeps one key
+        self._span = {} if quality else {"spanning": True}
         # every direction's value where the rows show them (details); else each program stops at its first
         # infeasible direction (the verdicts and Q are the same) and the distances solve the directions it
         # left (``SKIPPED``) with those it found infeasible: a feasible one has distance 0 either way
@@ -251,7 +263,7 @@ class Analyser:
             # 5.75-6.44 s); ``finish`` lets the last one in for the chunks still queued
             self._solving = threading.Semaphore(max(1, self.threads - 1))
         level = self._levels[0]
-        kw = dict(level, all_directions=self._all or level["careful"], split_kinds=split)
+        kw = dict(level, all_directions=self._all or level["careful"], split_kinds=split, **self._span)
         future = self._pool.submit(_solve_if_held, batch, kw, self._solving)
         self._started.append((part, (key, size, split), future))
 
@@ -309,7 +321,7 @@ class Analyser:
             return []
         plan = _plan(known, self.threads, self.chunk_scenes)
         with jax.enable_x64(True):  # as ``finish`` runs
-            stored = _stored_loads(plan, dict(self._levels[0], all_directions=self._all))
+            stored = _stored_loads(plan, dict(self._levels[0], all_directions=self._all, **self._span))
         loads, held = [load for _, load in stored], {item for item, _ in stored}
         if not loads:
             return []
@@ -347,13 +359,13 @@ class Analyser:
         settings ``level`` (``afc_jax._driver``)."""
         out: list = [None] * len(idx)
         pos = {int(k): j for j, k in enumerate(idx)}
-        kw = dict(level, all_directions=self._all or level["careful"])
+        kw = dict(level, all_directions=self._all or level["careful"], **self._span)
         solve = lambda pb: (pb[0], jax.device_get(_analyse_job(pb[1], split_kinds=pb[2], **kw)))  # noqa: E731
         prepare = lambda pb: _analyse_job.prepare(pb[1], split_kinds=pb[2], **kw)  # noqa: E731
         first = level is self._levels[0]
 
         def take(part, res):
-            rows = _rows(res, part, self.scenes, self.details)
+            rows = _rows(res, part, self.scenes, self.details, self.quality)
             for k, row in zip(part, rows):
                 out[pos[k]] = row
             if first and self.distances and not all(r["first_kind"] and r["second_kind"] for r in rows):
@@ -441,6 +453,14 @@ class Analyser:
         return out
 
 
+def _check_quality(quality: bool, details: bool, distances: bool) -> None:
+    """``quality=False`` (verdicts only) solves other directions than Q, the details and the distances need."""
+    if not quality and details:
+        raise ValueError("details: the per-direction values need quality=True (quality=False solves other directions)")
+    if not quality and distances:
+        raise ValueError("distances: the distances to AFC need quality=True (pass distances=False for verdicts only)")
+
+
 def analyse_arrays(
     scenes: Sequence[Scene],
     *,
@@ -449,11 +469,14 @@ def analyse_arrays(
     progress: Callable[[int], None] | None = None,
     distances: bool = True,
     threads: int | None = None,
+    quality: bool = True,
 ) -> list[dict]:
     """Analyse scenes; return, per scene, a dict of Python values (the fields of :class:`AFCResult`,
-    unpadded; without ``details`` not the per-direction ones; with ``distances`` the distances to AFC).
-    ``progress(k)`` is called with the number of scenes finished in each chunk."""
-    an = Analyser(chunk_scenes=chunk_scenes, progress=progress, details=details, distances=distances, threads=threads)
+    unpadded; without ``details`` not the per-direction ones; with ``distances`` the distances to AFC;
+    without ``quality`` the verdicts only, quality fields None). ``progress(k)`` is called with the number of
+    scenes finished in each chunk."""
+    an = Analyser(chunk_scenes=chunk_scenes, progress=progress, details=details, distances=distances, threads=threads,
+                  quality=quality)  # fmt: skip
     for s in scenes:
         an.add(s)
     return an.finish()
@@ -583,18 +606,24 @@ def analyse(
     details: bool = False,
     chunk_scenes: int = CHUNK_SCENES,
     progress: Callable[[int], None] | None = None,
-    distances: bool = True,
+    distances: bool | None = None,
     threads: int | None = None,
+    quality: bool = True,
 ) -> list[dict]:
     """Verdicts for a list of scenes (:class:`Scene` objects or dicts in the scene format; a dict is
     validated first and a bad one raises :class:`SceneError` naming its index and field), as JSON-ready
-    dicts (see :func:`report`); ``distances`` adds each kind's distance to AFC and signed margin. ``threads``:
-    batches solved side by side (default: the CPU cores, up to 8; 1 on an accelerator)."""
+    dicts (see :func:`report`); ``distances`` (default: with ``quality``) adds each kind's distance to AFC
+    and signed margin. ``quality=False``: the verdicts only, from q + 1 programs per object and for the
+    group instead of 2q (about a third less work where AFC holds); every quality is None then, and
+    ``details`` and ``distances`` are not available. ``threads``: batches solved side by side (default:
+    the CPU cores, up to 8; 1 on an accelerator)."""
+    distances = quality if distances is None else distances
+    _check_quality(quality, details, distances)
     scenes = list(scenes)
     fast = iter(plain_scenes([s for s in scenes if not isinstance(s, Scene)]))  # dicts in the plain form
     scenes = [s if isinstance(s, Scene) else next(fast) or _as_scene(s, k) for k, s in enumerate(scenes)]
     rows = analyse_arrays(scenes, chunk_scenes=chunk_scenes, details=details, progress=progress, distances=distances,
-                          threads=threads)  # fmt: skip
+                          threads=threads, quality=quality)  # fmt: skip
     return [report(s, r, details=details) for s, r in zip(scenes, rows)]
 
 

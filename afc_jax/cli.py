@@ -10,8 +10,8 @@ import argparse
 import sys
 
 
-def _fmt_q(x: float) -> str:
-    return f"{x:.3g}" if x > 0 else "0"
+def _fmt_q(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3g}" if x > 0 else "0"
 
 
 def _yn(v) -> str:
@@ -47,7 +47,9 @@ def cmd_check(args) -> int:
     from .analysis import Analyser
 
     if _invalid("check", [("--threads", args.threads is None or args.threads >= 1,
-                            f"must be a positive integer, got {args.threads}")]):  # fmt: skip
+                            f"must be a positive integer, got {args.threads}"),
+                          ("--details", not (args.details and args.verdicts_only),
+                           "the per-direction values need Q: leave out --verdicts-only")]):  # fmt: skip
         return 2
     bar = None
     if not args.quiet and sys.stderr.isatty():
@@ -55,7 +57,11 @@ def cmd_check(args) -> int:
 
         bar = tqdm(unit="scene", file=sys.stderr, desc="afc-jax check", delay=1.0)
     analyser = Analyser(
-        progress=bar.update if bar else None, details=args.details, distances=not args.no_distance, threads=args.threads
+        progress=bar.update if bar else None,
+        details=args.details,
+        distances=not (args.no_distance or args.verdicts_only),
+        threads=args.threads,
+        quality=not args.verdicts_only,
     )
     # One bounded pass that makes few reference cycles, holding every scene and row: the collector, which
     # scans them again and again, cost 10% of the reading and a third of the rows' conversion (20,000 scenes).
@@ -357,7 +363,8 @@ table columns:
   dim m n r        dimension, objects, fingers, object contacts
   1st              first kind of AFC: yes, no, or ? (undecided: an LP did not converge)
   objects          first kind per object: + holds, - fails, ? undecided
-  Q_first          quality of the first kind, min over objects of 1 / max_e z(e) (scene units; 0 if it fails)
+  Q_first          quality of the first kind, min over objects of 1 / max_e z(e) (scene units; 0 if it
+                   fails; - with --verdicts-only, whose JSON has null qualities)
   2nd, Q_second    second kind of AFC and its quality
   rkB rkO          rank of D_B and of D_O
   2nd-kind counts  ok when the counting conditions of the second kind hold (eqs 18-20), else fails
@@ -404,6 +411,11 @@ def _parser() -> argparse.ArgumentParser:
         "--no-distance",
         action="store_true",
         help="leave out each kind's distance to AFC and signed margin (about 2x faster on scenes that fail)",
+    )
+    p.add_argument(
+        "--verdicts-only",
+        action="store_true",
+        help="verdicts without Q or distances (q + 1 programs per object instead of 2q: faster where AFC holds)",
     )
     p.add_argument("--threads", type=int, default=None, help=THREADS_HELP)
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -18,8 +18,9 @@ filled; the median of three runs); the HiGHS loop (tests/highs_oracle.py, numpy 
 three parts, each after one of the warm runs; ratios per scene, the engine's programs per second, verdict
 agreement on the subsample, and the flops a scene needs (tableau entries x pivots x 2) against the time it
 took; and the time of a process that only imports afc_jax, with the ratio each row would reach without it
-and the most a whole process could reach. Writes ``results/workloads/workloads.json`` and
-``results/workloads/README.md``.
+and the most a whole process could reach. Check rows also run ``check --verdicts-only`` (warm, median of
+three), against the same HiGHS loop and against HiGHS deciding the same q + 1 directions. Writes
+``results/workloads/workloads.json`` and ``results/workloads/README.md``.
 """
 
 from __future__ import annotations
@@ -159,8 +160,9 @@ class Highs:
     speed drifts (on the 2-core VM of ``results/`` the loop's rate moved by up to 1.7x between runs of this
     script minutes apart)."""
 
-    def __init__(self, scenes: list[dict], baseline: int):
+    def __init__(self, scenes: list[dict], baseline: int, **oracle_kw):
         self.scenes = scenes
+        self.kw = oracle_kw or {"all_values": True}
         self.pick = np.random.default_rng(5).choice(len(scenes), min(baseline, len(scenes)), replace=False)
         self.parts = np.array_split(np.arange(len(self.pick)), WARM_RUNS)
         self.ref: dict[int, dict] = {}
@@ -169,7 +171,7 @@ class Highs:
     def run_part(self, k: int) -> None:
         t0 = time.perf_counter()
         for j in self.parts[k]:
-            self.ref[int(j)] = oracle(self.scenes[self.pick[j]], all_values=True)
+            self.ref[int(j)] = oracle(self.scenes[self.pick[j]], **self.kw)
         self.seconds += time.perf_counter() - t0
 
     def answers(self) -> list[dict]:
@@ -211,6 +213,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
         ours = [json.loads(x) for x in (work / "out.jsonl").read_text().splitlines()]
         keys = [(r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]) for r in ours]
         solve_s = None
+        verdicts = verdicts_only(path, cache, scenes, baseline, work)
     else:
         spec = sweep_spec(name, count)
         path = work / "spec.json"
@@ -233,6 +236,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
             highs.run_part(k)
         warm, solve_s = float(np.median(times)), float(np.median(solves))
         count = summary["placements"]
+        verdicts = None
     pick, ref = highs.pick, highs.answers()
     agree = sum(
         (o["first_kind"], tuple(o["per_object"]), o["second_kind"]) == (keys[k][0], tuple(keys[k][1]), keys[k][2])
@@ -266,7 +270,40 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
     if solve_s:
         row["sweep_solve_s"] = solve_s
         row["ratio_solve_only"] = round(count / solve_s / highs_rate, 1)
+    if verdicts:
+        v_warm, v_keys, v_highs = verdicts
+        row["verdicts_only_warm_s"] = round(v_warm, 2)
+        row["verdicts_only_scenes_per_s"] = round(count / v_warm, 1)
+        row["ratio_verdicts_only"] = round(count / v_warm / highs_rate, 1)  # against the same loop (and Q)
+        row["highs_verdicts_loop_scenes_per_s"] = round(v_highs.rate(), 2)
+        row["ratio_verdicts_only_vs_highs_verdicts"] = round(count / v_warm / v_highs.rate(), 1)
+        same = sum(tuple(map(_key, (ref[j], v_highs.ref[j]))) == (v_keys[k],) * 2 for j, k in enumerate(pick))
+        row["agreement_verdicts_only"] = f"{same}/{len(pick)}"
     return row
+
+
+def _key(r: dict) -> tuple:
+    """``(first kind, per object, second kind)`` of an oracle answer or a ``check --json`` record."""
+    if isinstance(r["first_kind"], dict):
+        return r["first_kind"]["holds"], tuple(r["first_kind"]["per_object"]), r["second_kind"]["holds"]
+    return r["first_kind"], tuple(r["per_object"]), r["second_kind"]
+
+
+def verdicts_only(path: Path, cache: str, scenes: list[dict], baseline: int, work: Path):
+    """``check --verdicts-only`` of a check row's file (warm: after a first run that compiles; median of
+    ``WARM_RUNS``), and HiGHS deciding the same subsample from the same q + 1 directions, each program
+    stopping at its first infeasible one, timed in parts after each run. Returns (seconds, the verdicts of
+    every scene, that loop)."""
+    cmd = ["afc-jax", "check", "--json", "--quiet", "--verdicts-only", str(path)]
+    highs = Highs(scenes, baseline, spanning=True)
+    run(cmd, cache)  # compiles its shapes (other programs than the row's)
+    times = []
+    for k in range(WARM_RUNS):
+        with open(work / "verdicts.jsonl", "w") as f:
+            times.append(run(cmd, cache, stdout=f))
+        highs.run_part(k)
+    keys = [_key(json.loads(x)) for x in (work / "verdicts.jsonl").read_text().splitlines()]
+    return float(np.median(times)), keys, highs
 
 
 def main(argv=None) -> int:
@@ -310,6 +347,25 @@ def main(argv=None) -> int:
             f"{int(r['afc_jax_programs_per_s_warm'])} | {r['agreement']} | {r['gflops_implied_warm']} | "
             f"{r['ratio_after_start']}x | {r['ratio_ceiling_start_alone']}x |"
         )
+    verdict_rows = [r for r in rows if "ratio_verdicts_only" in r]
+    if verdict_rows:
+        lines += [
+            "",
+            "Verdicts only (`afc-jax check --json --quiet --verdicts-only`: q + 1 spanning directions per program, "
+            "no Q, warm, median of three runs), against the HiGHS loop above and against HiGHS deciding the same "
+            "q + 1 directions (each program stopping at its first infeasible one); agreement: both HiGHS loops "
+            "give its verdicts.",
+            "",
+            "| workload | afc-jax scenes/s | ratio to the loop above | HiGHS verdicts scenes/s | ratio to it | "
+            "agreement |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in verdict_rows:
+            lines.append(
+                f"| {r['workload']} | {r['verdicts_only_scenes_per_s']} | {r['ratio_verdicts_only']}x | "
+                f"{r['highs_verdicts_loop_scenes_per_s']} | {r['ratio_verdicts_only_vs_highs_verdicts']}x | "
+                f"{r['agreement_verdicts_only']} |"
+            )
     lines += [
         "",
         "GFLOP/s implied: the flops a scene needs by the estimate (tableau entries x about R pivots x 2 per "

@@ -106,11 +106,13 @@ def _lp(G, t):
     raise OracleUnknown("; ".join(messages))
 
 
-def oracle(scene: dict, mu_scale: float = 1.0, *, all_values: bool = False) -> dict:
-    """Verdicts by HiGHS. With ``all_values=False`` a kind stops at its first infeasible direction."""
+def oracle(scene: dict, mu_scale: float = 1.0, *, all_values: bool = False, spanning: bool = False) -> dict:
+    """Verdicts by HiGHS. With ``all_values=False`` a kind stops at its first infeasible direction.
+    ``spanning``: the q + 1 directions e_1..e_q, -(e_1 + .. + e_q)/sqrt(q) instead of the 2q (verdicts only:
+    ``afc-jax check --verdicts-only``; the z values are then those directions')."""
     mats = matrices(scene, mu_scale)
     q, m, W, AV = mats["q"], mats["m"], mats["W"], mats["AV"]
-    dirs = np.vstack([np.eye(q), -np.eye(q)])
+    dirs = np.vstack([np.eye(q), -np.ones((1, q)) / np.sqrt(q)]) if spanning else np.vstack([np.eye(q), -np.eye(q)])
     z_first, per_object = [], []
     for i in range(m):
         G = np.vstack([W[q * i : q * i + q], AV])
@@ -121,13 +123,13 @@ def oracle(scene: dict, mu_scale: float = 1.0, *, all_values: bool = False) -> d
             if not all_values and not np.isfinite(zs[-1]):
                 break
         z_first.append(zs)
-        per_object.append(bool(len(zs) == 2 * q and np.all(np.isfinite(zs))))
+        per_object.append(bool(len(zs) == len(dirs) and np.all(np.isfinite(zs))))
     z_second = []
     for e in dirs:
         z_second.append(_lp(W, mats["MBDG"] @ e))
         if not all_values and not np.isfinite(z_second[-1]):
             break
-    second = bool(len(z_second) == 2 * q and np.all(np.isfinite(z_second)))
+    second = bool(len(z_second) == len(dirs) and np.all(np.isfinite(z_second)))
     return dict(
         first_kind=all(per_object), per_object=per_object, second_kind=second, z_first=z_first, z_second=z_second
     )

@@ -52,6 +52,23 @@ def test_output_written_in_blocks_is_the_same(capsys, monkeypatch):
         assert outs[2, fmt].endswith("\n") and "\n\n" not in outs[2, fmt]
 
 
+def test_verdicts_only(capsys):
+    """``--verdicts-only``: the same verdicts as a full check, null qualities, no distances, '-' for Q in the
+    table; with ``--details`` a usage error."""
+    files = [str(ROOT / "examples" / name) for name in EXPECTED]
+    assert main(["check", "--json", "--quiet", "--verdicts-only", *files]) == 0
+    out = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(r["first_kind"]["holds"], r["second_kind"]["holds"]) for r in out] == list(EXPECTED.values())
+    for r in out:
+        assert r["first_kind"]["quality"] is None and r["second_kind"]["quality"] is None
+        assert "distance" not in r["first_kind"] and "margin" not in r["second_kind"]
+    assert main(["check", "--verdicts-only", files[2]]) == 0
+    row = capsys.readouterr().out.splitlines()[1].split()
+    assert row[5:10] == ["yes", "+++", "-", "yes", "-"]
+    assert main(["check", "--verdicts-only", "--details", files[2]]) == 2
+    assert "--details" in capsys.readouterr().err
+
+
 def test_table_output(capsys):
     assert main(["check", str(ROOT / "examples" / "paper_case3.json")]) == 0
     lines = capsys.readouterr().out.splitlines()

@@ -148,3 +148,69 @@ def test_stopping_at_the_first_infeasible_direction_changes_no_verdict_and_no_qu
             skipped += int((np.asarray(stop.status_first) == SKIPPED).sum())
             assert np.asarray(stop.iterations).sum() <= np.asarray(full.iterations).sum()
     assert skipped > 100
+
+
+def test_verdicts_only_gives_every_verdict_of_the_full_analysis(random_set):
+    """``quality=False`` solves the q + 1 positively spanning directions instead of the 2q: on the 2,200
+    scenes whose full verdicts agree with HiGHS above, every verdict, per-object verdict and rank is the same,
+    none is undecided, and no quality is given."""
+    scenes, reports = random_set
+    fast = afc_jax.analyse([afc_jax.parse_scene(s) for s in scenes], quality=False)
+    assert [key_ours(r) for r in fast] == [key_ours(r) for r in reports]
+    assert [(r["rank_DB"], r["rank_DO"]) for r in fast] == [(r["rank_DB"], r["rank_DO"]) for r in reports]
+    assert all("lp_warning" not in r for r in fast)
+    for r in fast:
+        for kind in ("first_kind", "second_kind"):
+            assert r[kind]["quality"] is None and r[kind]["quality_unitless"] is None
+            assert "distance" not in r[kind]
+        assert r["first_kind"]["quality_per_object"] == [None] * r["m"]
+
+
+def test_spanning_directions_solve_fewer_programs_for_the_same_verdicts():
+    """``analyse_batch_impl(spanning=True)``: q + 1 directions per program, the same verdicts and decisions
+    as the 2q, fewer pivots, and NaN (not computed) for every quality."""
+    import jax
+
+    from afc_jax._afc import analyse_batch_impl, spanning_directions
+    from afc_jax._scene import group, pack, parse_scene
+
+    for q in (3, 6):  # q + 1 unit vectors that span the space and have a strictly positive combination 0
+        E = np.asarray(spanning_directions(q))
+        assert E.shape == (q + 1, q) and np.allclose(np.linalg.norm(E, axis=1), 1.0)
+        assert np.linalg.matrix_rank(E) == q
+        np.testing.assert_allclose(np.r_[np.ones(q), np.sqrt(q)] @ E, 0.0, atol=1e-15)
+    scenes = [parse_scene(s) for s in gen.random_scenes(200, seed=78)]
+    same = ("first_per_object", "first_per_object_decided", "first_kind", "first_decided", "second_kind")
+    same += ("second_decided", "rank_DB", "rank_DO")
+    run = jax.jit(analyse_batch_impl, static_argnames=("all_directions", "spanning"))
+    pivots = [0, 0]
+    with jax.enable_x64(True):
+        for key, idx in group(scenes).items():
+            batch = pack([scenes[k] for k in idx], M=key[2], F=key[3], C=key[4], H=key[1])
+            full, span = run(batch, all_directions=False), run(batch, all_directions=False, spanning=True)
+            q = 3 if key[0] == 2 else 6
+            assert np.asarray(span.status_first).shape[-1] == q + 1 and np.asarray(full.status_first).shape[-1] == 2 * q
+            for name in same:
+                np.testing.assert_array_equal(np.asarray(getattr(span, name)), np.asarray(getattr(full, name)), name)
+            assert np.isnan(np.asarray(span.quality_first)).all() and np.isnan(np.asarray(span.quality_second)).all()
+            pivots[0] += int(np.asarray(full.iterations).sum())
+            pivots[1] += int(np.asarray(span.iterations).sum())
+    assert pivots[1] < 0.85 * pivots[0], pivots
+
+
+def test_highs_agrees_that_q_plus_1_spanning_directions_decide_a_kind():
+    """The model's claim behind ``quality=False``, checked by HiGHS alone: on random and degenerate scenes
+    (2D and 3D), the q + 1 spanning directions give HiGHS's verdicts of the 2q, per object and for the group."""
+    rng = np.random.default_rng(12)
+    scenes = gen.random_scenes(150, seed=31) + degenerate_family(rng, 30)
+    differ, counts = [], {True: 0, False: 0}
+    for k, s in enumerate(scenes):
+        try:
+            full, span = oracle(s), oracle(s, spanning=True)
+        except OracleUnknown:
+            continue
+        key = lambda o: (tuple(o["per_object"]), o["second_kind"])  # noqa: E731
+        counts[full["second_kind"]] += 1
+        if key(full) != key(span):
+            differ.append(k)
+    assert differ == [] and min(counts.values()) > 10, (differ, counts)

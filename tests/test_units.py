@@ -68,6 +68,15 @@ def test_verdicts_identical_in_every_unit_system(oracle_style, units):
         np.testing.assert_allclose(zb[fin], za[fin] * factor[fin], rtol=1e-7)
 
 
+@pytest.mark.parametrize("units", ["mm_g", "um_mg_far"])
+def test_verdicts_only_identical_in_other_units(oracle_style, units):
+    """``quality=False`` (q + 1 directions, mixing forces and torques) gives the full analysis's verdicts
+    in other units and far from the origin too."""
+    scenes, base = oracle_style
+    out = afc_jax.analyse([rescale(x, *UNITS[units]) for x in scenes], quality=False)
+    assert [key_ours(r) for r in out] == [key_ours(r) for r in base]
+
+
 def test_quality_of_a_mass_change_scales_as_one_over_k(oracle_style):
     scenes, base = oracle_style
     out = afc_jax.analyse([rescale(x, 1.0, 1000.0, 0.0) for x in scenes[:100]])

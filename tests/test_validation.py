@@ -8,6 +8,7 @@ import pytest
 import afc_jax
 from afc_jax import SceneError, generate as gen
 from afc_jax.cli import main
+from conftest import ROOT
 
 GOOD2 = gen.paper_case(3)
 GOOD3 = {
@@ -162,3 +163,16 @@ def test_scene_without_any_contact_has_no_afc():
         r = afc_jax.check(s)
         assert r["first_kind"]["holds"] is False and r["second_kind"]["holds"] is False
         assert r["first_kind"]["quality"] == 0.0
+
+
+def test_verdicts_only_refuses_what_needs_quality():
+    """``analyse(quality=False)`` has no per-direction values and no distances: asking for them is an error
+    that names the argument."""
+    scenes = [json.loads((ROOT / "examples" / "paper_case3.json").read_text())]
+    with pytest.raises(ValueError, match="details: the per-direction values need quality=True"):
+        afc_jax.analyse(scenes, quality=False, details=True)
+    with pytest.raises(ValueError, match="distances: the distances to AFC need quality=True"):
+        afc_jax.analyse(scenes, quality=False, distances=True)
+    (r,) = afc_jax.analyse(scenes, quality=False)
+    assert r["first_kind"]["holds"] and r["second_kind"]["holds"] and r["first_kind"]["quality"] is None
+    assert afc_jax.check(scenes[0], quality=False)["second_kind"]["holds"]
