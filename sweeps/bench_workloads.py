@@ -204,11 +204,14 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
         cmd = ["afc-jax", "check", "--json", "--quiet", "--no-distance", str(path)]  # verdicts and Q, as HiGHS
         cold = run(cmd, cache)
         highs = Highs(scenes, baseline)
+        # HiGHS giving what check gives (verdicts and Q): a program stops at its first infeasible direction
+        highs_stop = Highs(scenes, baseline, all_values=False)
         times = []
         for k in range(WARM_RUNS):
             with open(work / "out.jsonl", "w") as f:
                 times.append(run(cmd, cache, stdout=f))
             highs.run_part(k)
+            highs_stop.run_part(k)
         warm = float(np.median(times))
         ours = [json.loads(x) for x in (work / "out.jsonl").read_text().splitlines()]
         keys = [(r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]) for r in ours]
@@ -270,6 +273,9 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
     if solve_s:
         row["sweep_solve_s"] = solve_s
         row["ratio_solve_only"] = round(count / solve_s / highs_rate, 1)
+    if name.endswith("_check"):
+        row["highs_stopping_loop_scenes_per_s"] = round(highs_stop.rate(), 2)
+        row["ratio_warm_vs_highs_stopping"] = round(count / warm / highs_stop.rate(), 1)
     if verdicts:
         v_warm, v_keys, v_highs = verdicts
         row["verdicts_only_warm_s"] = round(v_warm, 2)
@@ -349,6 +355,20 @@ def main(argv=None) -> int:
         )
     verdict_rows = [r for r in rows if "ratio_verdicts_only" in r]
     if verdict_rows:
+        lines += [
+            "",
+            "The HiGHS loop above solves every program of a scene, as the engine issue's table did. Giving what "
+            "`check --no-distance` gives (verdicts and Q) needs less: where a program (an object's, or the group's) "
+            "has an infeasible direction its verdict is known and its Q is 0, so it may stop there, as the engine "
+            "does. HiGHS doing the same, on the same subsample:",
+            "",
+            "| workload | HiGHS stopping, scenes/s | afc-jax ratio to it |",
+            "|---|---|---|",
+        ]
+        for r in verdict_rows:
+            lines.append(
+                f"| {r['workload']} | {r['highs_stopping_loop_scenes_per_s']} | {r['ratio_warm_vs_highs_stopping']}x |"
+            )
         lines += [
             "",
             "Verdicts only (`afc-jax check --json --quiet --verdicts-only`: q + 1 spanning directions per program, "
