@@ -27,7 +27,10 @@ MARGINS = ("margin_first", "margin_second")
 
 
 def results(geo) -> tuple[str, ...]:
-    """The arrays a sweep stores: RESULTS, and the signed margins when the spec asks for them."""
+    """The arrays a sweep stores: RESULTS (without the qualities when the spec asks for verdicts only), and
+    the signed margins when it asks for them."""
+    if geo.verdicts_only:
+        return tuple(k for k in RESULTS if not k.startswith("quality_"))
     return RESULTS + (MARGINS if geo.margins else ())
 
 
@@ -67,8 +70,8 @@ def write_samples(
             "first_kind": bool(arrays["first_kind_all"][idx]),
             "per_object": [bool(v) for v in arrays["first_kind"][idx]],
             "second_kind": bool(arrays["second_kind"][idx]),
-            "quality_first": float(arrays["quality_first"][idx]),
-            "quality_second": float(arrays["quality_second"][idx]),
+            "quality_first": float(arrays["quality_first"][idx]) if "quality_first" in arrays else None,
+            "quality_second": float(arrays["quality_second"][idx]) if "quality_second" in arrays else None,
         }
         lines.append(json.dumps(rec) + "\n")
     atomic_write_text(out / "samples.jsonl", "".join(lines))

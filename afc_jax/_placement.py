@@ -53,6 +53,7 @@ class Geometry:
     table_mask: Bool[ArrayLike, "V C"]
     table_axis: int = static(default=-1)  # which axis the table follows; -1: none
     margins: bool = static(default=False)  # also compute the signed margins (spec "margin")
+    verdicts_only: bool = static(default=False)  # no Q: q + 1 directions per program (spec "verdicts_only")
     round_only: bool = static(default=False)  # every object a disc/sphere about its mass centre
 
 
@@ -159,19 +160,16 @@ def place_all(base, geo, values, axes):
 
 def solve_placements(base, geo, values, axes, careful=False):
     """Verdicts and Q of every placement of ``values``, and the signed margins (``afc_jax._distance``)
-    when ``geo.margins``."""
+    when ``geo.margins``; the verdicts alone, from q + 1 directions per program, when ``geo.verdicts_only``."""
     batch = place_all(base, geo, values, axes)
     # the margins' distances are solved for the directions not found feasible: all of them are solved then
-    res = analyse_batch_impl(batch, careful=careful, all_directions=geo.margins)
+    span = {"spanning": True} if geo.verdicts_only else {}
+    res = analyse_batch_impl(batch, careful=careful, all_directions=geo.margins, **span)
     undecided = ~(res.first_decided & res.second_decided)
-    out = dict(
-        first_kind=res.first_per_object,
-        first_kind_all=res.first_kind,
-        second_kind=res.second_kind,
-        quality_first=res.quality_first,
-        quality_second=res.quality_second,
-        undecided=undecided,
-    )
+    out = dict(first_kind=res.first_per_object, first_kind_all=res.first_kind, second_kind=res.second_kind)
+    if not geo.verdicts_only:
+        out.update(quality_first=res.quality_first, quality_second=res.quality_second)
+    out["undecided"] = undecided
     if geo.margins:
         dist = distance(batch, differentiable=False, need=(res.status_first != OPTIMAL, res.status_second != OPTIMAL))
         out["margin_first"] = margin(res.first_kind, res.quality_first_unitless, dist.first)

@@ -36,7 +36,7 @@ def static_axes(axes) -> tuple:
     return tuple((a.kind, a.index, a.direction) for a in axes)
 
 
-SPEC_KEYS = ("scene", "axes", "samples", "seed", "sampling", "margin", "name", "comment")
+SPEC_KEYS = ("scene", "axes", "samples", "seed", "sampling", "margin", "verdicts_only", "name", "comment")
 SAMPLINGS = ("random", "sobol")
 SOBOL_REPLICATES = 8  # independent scrambles of a Sobol sample: the spread of their fractions gives the CI
 AXIS_KEYS = ("name", "kind", "finger", "object", "direction", "values", "sites")
@@ -165,8 +165,13 @@ def load_spec(spec: dict, base_dir=None):
     margins = spec.get("margin", False)
     if not isinstance(margins, bool):
         raise SpecError(f"margin: must be true or false, got {margins!r}")
+    verdicts_only = spec.get("verdicts_only", False)
+    if not isinstance(verdicts_only, bool):
+        raise SpecError(f"verdicts_only: must be true or false, got {verdicts_only!r}")
+    if verdicts_only and margins:
+        raise SpecError("verdicts_only: the margins need Q; a spec asks for one or the other")
     geo = _geometry(scene, axes_in, axes, raw)
-    return scene, dataclasses.replace(geo, margins=margins), axes, samples, seed
+    return scene, dataclasses.replace(geo, margins=margins, verdicts_only=verdicts_only), axes, samples, seed
 
 
 def _geometry(scene, axes_in, axes, raw: dict):

@@ -155,6 +155,8 @@ def cmd_sweep(args) -> int:
         spec = absolute_files(spec, Path(args.spec).parent)
         if args.margin:
             spec = {**spec, "margin": True}
+        if args.verdicts_only:
+            spec = {**spec, "verdicts_only": True}
         scene, geo, axes, samples, _ = load_spec(spec)
         check_size(scene, count_placements(axes, samples), args.yes)
     except (OSError, ValueError) as e:
@@ -387,8 +389,9 @@ SPEC.json:
   finger_angle, finger_azimuth and finger_perimeter). The grid is the Cartesian product of the axes;
   "samples": N draws N seeded random placements instead. Unknown keys are errors.
 DIR gets: sweep.npz (first_kind, first_kind_all, second_kind, quality_first, quality_second, margin_first,
-margin_second, undecided, axis_<name>), sweep.json, scene.png, samples.jsonl, heat maps, margin maps and
-marginals. An interrupted sweep resumes
+margin_second, undecided, axis_<name>; no quality with "verdicts_only": true, whose heat maps show where
+each kind holds), sweep.json, scene.png, samples.jsonl, heat maps, margin maps and marginals. An
+interrupted sweep resumes
 from its verified chunks when the same command is run again; one process writes DIR at a time."""
 
 
@@ -463,6 +466,11 @@ def _parser() -> argparse.ArgumentParser:
         "--margin",
         action="store_true",
         help='also store the signed margins (as the spec\'s "margin": true) and draw them; about 3x slower',
+    )
+    p.add_argument(
+        "--verdicts-only",
+        action="store_true",
+        help='no Q (as the spec\'s "verdicts_only": true): q + 1 programs per object instead of 2q, faster',
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p = sub.add_parser("optimise", help="search finger placements that maximise the AFC quality of one kind")

@@ -34,13 +34,16 @@ def _label(ax: dict) -> str:
     return f"{ax['name']} ({unit})" if unit else ax["name"]
 
 
+_VERDICTS = {"first": "first_kind_all", "second": "second_kind"}
+
+
 def reduce_grid(data, kind: str, at: dict | None = None, field: str = "quality"):
-    """Q (or another ``field``: ``margin``) of one kind on the first two axes of a grid sweep. Other axes
-    are fixed where ``at`` names them (``{axis name: value}``, the nearest grid value: a slice) and reduced
-    by the maximum otherwise (a marginal: the best over the other axes). Returns (values (n0, n1), axes,
-    description of the reduction)."""
+    """Q (or another ``field``: ``margin``, or ``verdict``: 1 where the kind holds, 0 where not) of one kind
+    on the first two axes of a grid sweep. Other axes are fixed where ``at`` names them (``{axis name:
+    value}``, the nearest grid value: a slice) and reduced by the maximum otherwise (a marginal: the best
+    over the other axes). Returns (values (n0, n1), axes, description of the reduction)."""
     axes = _axes(data)
-    Q = data[f"{field}_{kind}"]
+    Q = data[_VERDICTS[kind]].astype(float) if field == "verdict" else data[f"{field}_{kind}"]
     if Q.ndim < 2:
         raise ValueError("heatmap: needs a grid sweep with at least two axes")
     at = at or {}
@@ -90,8 +93,10 @@ def _grid_map(npz_path, kind, at, field, draw, colour_label: str, title: str, ou
 def heatmap(npz_path: str | Path, kind: str, out_png: str | Path | None = None, *, at: dict | None = None):
     """Quality of one kind ("first" or "second") over the first two axes of a grid sweep, with the AFC
     boundary (Q = 0 against Q > 0) drawn in white. Axes beyond the first two are sliced or maximised, see
-    ``reduce_grid``; the title says which. A kind that holds nowhere is said so on the picture. Writes
+    ``reduce_grid``; the title says which. A kind that holds nowhere is said so on the picture. A sweep of
+    verdicts only (no Q stored) gets where the kind holds and where not, in two colours. Writes
     ``out_png`` when given; returns the matplotlib Figure (displayable in a notebook)."""
+    verdicts = f"quality_{kind}" not in np.load(npz_path).files
 
     def draw(ax, x, y, Q):
         top = float(Q.max()) if Q.max() > 0 else 1.0  # Q >= 0; a kind that holds nowhere gets the colour of 0
@@ -104,6 +109,10 @@ def heatmap(npz_path: str | Path, kind: str, out_png: str | Path | None = None, 
                     bbox=dict(facecolor="0.2", alpha=0.7, edgecolor="none"))  # fmt: skip
         return im
 
+    if verdicts:
+        label = f"1: the {kind} kind holds, 0: not"
+        title = f"{kind} kind of AFC (verdicts only), white line = boundary"
+        return _grid_map(npz_path, kind, at, "verdict", draw, label, title, out_png)
     label = f"Q_{kind}  (0: the {kind} kind does not hold)"
     title = f"{kind} kind of AFC: quality, white line = boundary"
     return _grid_map(npz_path, kind, at, "quality", draw, label, title, out_png)

@@ -192,12 +192,13 @@ def _tolerances(arrays: dict, axes) -> dict:
             out[kind] = None
             continue
         best = np.flatnonzero(tol.ravel() == tol.max())
-        pick = best[np.argmax(arrays[f"quality_{kind}"].ravel()[best])]  # the best Q among the most tolerant
+        Q = arrays.get(f"quality_{kind}")  # None for a sweep of verdicts only: the first of the most tolerant
+        pick = best[0] if Q is None else best[np.argmax(Q.ravel()[best])]  # the best Q among the most tolerant
         idx = np.unravel_index(pick, tol.shape)
         out[kind] = {
             "tolerance_deg": float(tol.max()),
             "placement": {a.name: float(a.values[i]) for a, i in zip(axes, idx)},
-            "quality": float(arrays[f"quality_{kind}"][idx]),
+            "quality": None if Q is None else float(Q[idx]),
             "placements_at_this_tolerance": int(len(best)),
         }
     return out

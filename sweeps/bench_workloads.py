@@ -239,7 +239,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
             highs.run_part(k)
         warm, solve_s = float(np.median(times)), float(np.median(solves))
         count = summary["placements"]
-        verdicts = None
+        verdicts = verdicts_only_sweep(path, cache, scenes, baseline, work, n_samples)
     pick, ref = highs.pick, highs.answers()
     agree = sum(
         (o["first_kind"], tuple(o["per_object"]), o["second_kind"]) == (keys[k][0], tuple(keys[k][1]), keys[k][2])
@@ -312,6 +312,23 @@ def verdicts_only(path: Path, cache: str, scenes: list[dict], baseline: int, wor
     return float(np.median(times)), keys, highs
 
 
+def verdicts_only_sweep(path: Path, cache: str, scenes: list[dict], baseline: int, work: Path, n_samples: int):
+    """As :func:`verdicts_only`, for a sweep row: ``sweep --verdicts-only`` (the first warm run writes the
+    same seeded samples as the row's, whose verdicts are compared)."""
+    highs = Highs(scenes, baseline, spanning=True)
+    run(["afc-jax", "sweep", str(path), "--out", str(work / "vcold"), "--quiet", "--samples", "0", "--verdicts-only"],
+        cache)  # fmt: skip
+    times = []
+    for k in range(WARM_RUNS):
+        out = work / f"verdicts{k}"
+        samples = str(n_samples if k == 0 else 0)
+        times.append(run(["afc-jax", "sweep", str(path), "--out", str(out), "--quiet", "--samples", samples,
+                          "--verdicts-only"], cache))  # fmt: skip
+        highs.run_part(k)
+    recs = [json.loads(x) for x in (work / "verdicts0" / "samples.jsonl").read_text().splitlines()]
+    return float(np.median(times)), [_key(r) for r in recs], highs
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
@@ -354,7 +371,8 @@ def main(argv=None) -> int:
             f"{r['ratio_after_start']}x | {r['ratio_ceiling_start_alone']}x |"
         )
     verdict_rows = [r for r in rows if "ratio_verdicts_only" in r]
-    if verdict_rows:
+    check_rows = [r for r in rows if "ratio_warm_vs_highs_stopping" in r]
+    if check_rows:
         lines += [
             "",
             "The HiGHS loop above solves every program of a scene, as the engine issue's table did. Giving what "
@@ -365,16 +383,17 @@ def main(argv=None) -> int:
             "| workload | HiGHS stopping, scenes/s | afc-jax ratio to it |",
             "|---|---|---|",
         ]
-        for r in verdict_rows:
+        for r in check_rows:
             lines.append(
                 f"| {r['workload']} | {r['highs_stopping_loop_scenes_per_s']} | {r['ratio_warm_vs_highs_stopping']}x |"
             )
+    if verdict_rows:
         lines += [
             "",
-            "Verdicts only (`afc-jax check --json --quiet --verdicts-only`: q + 1 spanning directions per program, "
-            "no Q, warm, median of three runs), against the HiGHS loop above and against HiGHS deciding the same "
-            "q + 1 directions (each program stopping at its first infeasible one); agreement: both HiGHS loops "
-            "give its verdicts.",
+            "Verdicts only (`afc-jax check --json --quiet --verdicts-only`, `afc-jax sweep ... --verdicts-only`: "
+            "q + 1 spanning directions per program, no Q, warm, median of three runs), against the HiGHS loop "
+            "above and against HiGHS deciding the same q + 1 directions (each program stopping at its first "
+            "infeasible one); agreement: both HiGHS loops give its verdicts.",
             "",
             "| workload | afc-jax scenes/s | ratio to the loop above | HiGHS verdicts scenes/s | ratio to it | "
             "agreement |",

@@ -46,6 +46,48 @@ def test_grid_matches_host_built_scenes(tmp_path):
     assert not data["undecided"].any()
 
 
+def test_a_sweep_of_verdicts_only_gives_the_verdicts_of_the_full_sweep(tmp_path, capsys):
+    """``"verdicts_only": true`` (the CLI's ``--verdicts-only``): the same verdict arrays as the full sweep,
+    on a grid and adaptively, no quality stored, the most tolerant placement without Q, samples with null
+    qualities, a verdict heat map; with ``"margin"`` or not a bool, an error naming the field."""
+    from afc_jax import plot
+
+    spec = {  # paper case 3, two of its four fingers moved: both kinds hold somewhere and fail somewhere
+        "scene": gen.paper_case(3),
+        "axes": [
+            {"name": "a0", "kind": "finger_angle", "finger": 0, "values": {"start": 0, "stop": 360, "num": 24}},
+            {"name": "a1", "kind": "finger_angle", "finger": 1, "values": {"start": 0, "stop": 360, "num": 23}},
+        ],
+    }
+    full = run_sweep(spec, tmp_path / "full", samples_out=20)
+    fast = run_sweep({**spec, "verdicts_only": True}, tmp_path / "fast", samples_out=20)
+    a, b = np.load(tmp_path / "full" / "sweep.npz"), np.load(tmp_path / "fast" / "sweep.npz")
+    assert "quality_first" in a.files and "quality_first" not in b.files and "quality_second" not in b.files
+    for key in ("first_kind", "first_kind_all", "second_kind", "undecided", "tolerance_first", "tolerance_second"):
+        np.testing.assert_array_equal(b[key], a[key], key)
+    assert fast["counts"] == full["counts"] and 0 < a["second_kind"].sum() <= a["first_kind_all"].sum() < 24 * 23
+    for kind in ("first", "second"):
+        assert fast["tolerance"][kind]["quality"] is None
+        assert fast["tolerance"][kind]["tolerance_deg"] == full["tolerance"][kind]["tolerance_deg"]
+    recs = [json.loads(x) for x in (tmp_path / "fast" / "samples.jsonl").read_text().splitlines()]
+    assert len(recs) == 20 and all(r["quality_first"] is None and r["quality_second"] is None for r in recs)
+    fig = plot.heatmap(tmp_path / "fast" / "sweep.npz", "first")
+    assert "verdicts only" in fig.axes[0].get_title()
+    adaptive = run_sweep({**spec, "verdicts_only": True}, tmp_path / "adaptive", samples_out=0, adaptive=True)
+    assert adaptive["counts"] == full["counts"]
+    np.testing.assert_array_equal(np.load(tmp_path / "adaptive" / "sweep.npz")["second_kind"], a["second_kind"])
+    with pytest.raises(SpecError, match="verdicts_only: the margins need Q"):
+        run_sweep({**SPEC, "verdicts_only": True, "margin": True}, tmp_path / "both")
+    with pytest.raises(SpecError, match="verdicts_only: must be true or false, got 'yes'"):
+        run_sweep({**SPEC, "verdicts_only": "yes"}, tmp_path / "bad")
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(spec))
+    assert main(["sweep", str(path), "--out", str(tmp_path / "cli"), "--quiet", "--verdicts-only"]) == 0
+    assert json.loads(capsys.readouterr().out)["counts"] == full["counts"]
+    assert (tmp_path / "cli" / "heatmap_second.png").exists()
+    assert "quality_first" not in np.load(tmp_path / "cli" / "sweep.npz").files
+
+
 def test_resume_computes_only_missing_chunks(tmp_path):
     first = run_sweep(SPEC, tmp_path, memory_mb=1)
     before = dict(np.load(tmp_path / "sweep.npz"))
