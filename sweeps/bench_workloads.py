@@ -236,7 +236,9 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
                 scenes = [r["scene"] for r in recs]
                 keys = [(r["first_kind"], r["per_object"], r["second_kind"]) for r in recs]
                 highs = Highs(scenes, baseline)
+                highs_stop = Highs(scenes, baseline, all_values=False)  # what a sweep gives (verdicts and Q)
             highs.run_part(k)
+            highs_stop.run_part(k)
         warm, solve_s = float(np.median(times)), float(np.median(solves))
         count = summary["placements"]
         verdicts = verdicts_only_sweep(path, cache, scenes, baseline, work, n_samples)
@@ -273,9 +275,8 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
     if solve_s:
         row["sweep_solve_s"] = solve_s
         row["ratio_solve_only"] = round(count / solve_s / highs_rate, 1)
-    if name.endswith("_check"):
-        row["highs_stopping_loop_scenes_per_s"] = round(highs_stop.rate(), 2)
-        row["ratio_warm_vs_highs_stopping"] = round(count / warm / highs_stop.rate(), 1)
+    row["highs_stopping_loop_scenes_per_s"] = round(highs_stop.rate(), 2)
+    row["ratio_warm_vs_highs_stopping"] = round(count / warm / highs_stop.rate(), 1)
     if verdicts:
         v_warm, v_keys, v_highs = verdicts
         row["verdicts_only_warm_s"] = round(v_warm, 2)
@@ -376,9 +377,9 @@ def main(argv=None) -> int:
         lines += [
             "",
             "The HiGHS loop above solves every program of a scene, as the engine issue's table did. Giving what "
-            "`check --no-distance` gives (verdicts and Q) needs less: where a program (an object's, or the group's) "
-            "has an infeasible direction its verdict is known and its Q is 0, so it may stop there, as the engine "
-            "does. HiGHS doing the same, on the same subsample:",
+            "`check --no-distance` and a sweep give (verdicts and Q) needs less: where a program (an object's, or "
+            "the group's) has an infeasible direction its verdict is known and its Q is 0, so it may stop there, "
+            "as the engine does. HiGHS doing the same, on the same subsample:",
             "",
             "| workload | HiGHS stopping, scenes/s | afc-jax ratio to it |",
             "|---|---|---|",
