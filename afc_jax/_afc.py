@@ -220,10 +220,8 @@ def analyse_batch_impl(
     out["quality_first_unitless"] = unitless["quality_first"]
     out["quality_second_unitless"] = unitless["quality_second"]
     if spanning:  # the values of q + 1 directions are no Q
-        for name in ("quality_first_per_object", "quality_first", "quality_second"):
+        for name in [k for k in out if k.startswith("quality_")]:
             out[name] = jnp.full_like(out[name], jnp.nan)
-        out["quality_first_unitless"] = jnp.full_like(out["quality_first"], jnp.nan)
-        out["quality_second_unitless"] = jnp.full_like(out["quality_second"], jnp.nan)
     rank_DB = rank(jax.vmap(build_DB)(batch), rank_rtol)
     rank_DO = rank(jax.vmap(build_DO)(batch), rank_rtol)
     iters = jnp.sum(it.reshape(B, -1), axis=1).astype(jnp.int32)

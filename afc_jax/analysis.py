@@ -617,8 +617,7 @@ def analyse(
     group instead of 2q (about a third less work where AFC holds); every quality is None then, and
     ``details`` and ``distances`` are not available. ``threads``: batches solved side by side (default:
     the CPU cores, up to 8; 1 on an accelerator)."""
-    distances = quality if distances is None else distances
-    _check_quality(quality, details, distances)
+    distances = quality if distances is None else distances  # checked with the others by ``Analyser``
     scenes = list(scenes)
     fast = iter(plain_scenes([s for s in scenes if not isinstance(s, Scene)]))  # dicts in the plain form
     scenes = [s if isinstance(s, Scene) else next(fast) or _as_scene(s, k) for k, s in enumerate(scenes)]

@@ -96,7 +96,8 @@ def heatmap(npz_path: str | Path, kind: str, out_png: str | Path | None = None, 
     ``reduce_grid``; the title says which. A kind that holds nowhere is said so on the picture. A sweep of
     verdicts only (no Q stored) gets where the kind holds and where not, in two colours. Writes
     ``out_png`` when given; returns the matplotlib Figure (displayable in a notebook)."""
-    verdicts = f"quality_{kind}" not in np.load(npz_path).files
+    with np.load(npz_path) as data:  # its table of contents only
+        verdicts = f"quality_{kind}" not in data.files
 
     def draw(ax, x, y, Q):
         top = float(Q.max()) if Q.max() > 0 else 1.0  # Q >= 0; a kind that holds nowhere gets the colour of 0

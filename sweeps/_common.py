@@ -7,7 +7,9 @@ import os
 import platform
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -29,9 +31,16 @@ def machine() -> str:
     )
 
 
-def write_campaign(out: str | Path, summary: dict, bad: list[dict]) -> None:
-    """A campaign's ``summary.json`` in ``out``, and ``disagreements.jsonl`` with the scenes where ``bad``
-    has any (removed where it has none)."""
+def write_campaign(out: str | Path, script: str, argv: list[str] | None, body: dict, bad: list[dict]) -> None:
+    """A campaign's ``summary.json`` in ``out`` (the command of ``script`` with ``argv``, the machine, the
+    date, then ``body``), and ``disagreements.jsonl`` with the scenes where ``bad`` has any (removed where
+    it has none)."""
+    summary = {
+        "command": " ".join([f"python sweeps/{script}", *(argv if argv is not None else sys.argv[1:])]),
+        "machine": machine(),
+        "date": time.strftime("%Y-%m-%d"),
+        **body,
+    }
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")

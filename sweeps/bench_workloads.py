@@ -160,9 +160,9 @@ class Highs:
     speed drifts (on the 2-core VM of ``results/`` the loop's rate moved by up to 1.7x between runs of this
     script minutes apart)."""
 
-    def __init__(self, scenes: list[dict], baseline: int, **oracle_kw):
+    def __init__(self, scenes: list[dict], baseline: int, *, all_values: bool = True, spanning: bool = False):
         self.scenes = scenes
-        self.kw = oracle_kw or {"all_values": True}
+        self.kw = {"all_values": all_values, "spanning": spanning}
         self.pick = np.random.default_rng(5).choice(len(scenes), min(baseline, len(scenes)), replace=False)
         self.parts = np.array_split(np.arange(len(self.pick)), WARM_RUNS)
         self.ref: dict[int, dict] = {}
@@ -214,7 +214,7 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
             highs_stop.run_part(k)
         warm = float(np.median(times))
         ours = [json.loads(x) for x in (work / "out.jsonl").read_text().splitlines()]
-        keys = [(r["first_kind"]["holds"], r["first_kind"]["per_object"], r["second_kind"]["holds"]) for r in ours]
+        keys = [_key(r) for r in ours]
         solve_s = None
         verdicts = verdicts_only(path, cache, scenes, baseline, work)
     else:
@@ -234,19 +234,16 @@ def bench(name: str, scale: float, baseline: int, tmp: Path, start: float) -> di
             if k == 0:  # the sampled placements, which the HiGHS loop solves
                 recs = [json.loads(x) for x in (work / "warm0" / "samples.jsonl").read_text().splitlines()]
                 scenes = [r["scene"] for r in recs]
-                keys = [(r["first_kind"], r["per_object"], r["second_kind"]) for r in recs]
+                keys = [_key(r) for r in recs]
                 highs = Highs(scenes, baseline)
                 highs_stop = Highs(scenes, baseline, all_values=False)  # what a sweep gives (verdicts and Q)
             highs.run_part(k)
             highs_stop.run_part(k)
         warm, solve_s = float(np.median(times)), float(np.median(solves))
         count = summary["placements"]
-        verdicts = verdicts_only_sweep(path, cache, scenes, baseline, work, n_samples)
+        verdicts = verdicts_only(path, cache, scenes, baseline, work, sweep_samples=n_samples)
     pick, ref = highs.pick, highs.answers()
-    agree = sum(
-        (o["first_kind"], tuple(o["per_object"]), o["second_kind"]) == (keys[k][0], tuple(keys[k][1]), keys[k][2])
-        for o, k in zip(ref, pick)
-    )
+    agree = sum(_key(o) == keys[k] for o, k in zip(ref, pick))
     highs_rate = highs.rate()
     programs = float(np.mean([2 * (3 if s["dim"] == 2 else 6) * (len(s["objects"]) + 1) for s in scenes]))
     flops = float(np.mean([flops_per_scene(s) for s in scenes]))
@@ -296,38 +293,30 @@ def _key(r: dict) -> tuple:
     return r["first_kind"], tuple(r["per_object"]), r["second_kind"]
 
 
-def verdicts_only(path: Path, cache: str, scenes: list[dict], baseline: int, work: Path):
-    """``check --verdicts-only`` of a check row's file (warm: after a first run that compiles; median of
-    ``WARM_RUNS``), and HiGHS deciding the same subsample from the same q + 1 directions, each program
-    stopping at its first infeasible one, timed in parts after each run. Returns (seconds, the verdicts of
-    every scene, that loop)."""
-    cmd = ["afc-jax", "check", "--json", "--quiet", "--verdicts-only", str(path)]
-    highs = Highs(scenes, baseline, spanning=True)
-    run(cmd, cache)  # compiles its shapes (other programs than the row's)
+def verdicts_only(path: Path, cache: str, scenes: list[dict], baseline: int, work: Path, sweep_samples=None):
+    """``check --verdicts-only`` of a check row's file, or ``sweep --verdicts-only`` of a sweep row's spec
+    (``sweep_samples``: its first warm run writes the row's seeded samples, whose verdicts are compared),
+    warm: after a first run that compiles, median of ``WARM_RUNS``; and HiGHS deciding the same subsample
+    from the same q + 1 directions, each program stopping at its first infeasible one, timed in parts after
+    each run. Returns (seconds, the verdicts of every scene, that loop)."""
+
+    def cmd(k):  # warm run k, or the first run (None); and the file its stdout goes to
+        if sweep_samples is None:
+            return ["afc-jax", "check", "--json", "--quiet", "--verdicts-only", str(path)], work / "verdicts.jsonl"
+        out, samples = (work / "vcold", 0) if k is None else (work / f"verdicts{k}", sweep_samples if k == 0 else 0)
+        argv = ["afc-jax", "sweep", str(path), "--out", str(out), "--quiet", "--samples", str(samples)]
+        return argv + ["--verdicts-only"], os.devnull
+
+    highs = Highs(scenes, baseline, spanning=True, all_values=False)
+    run(cmd(None)[0], cache)  # compiles its shapes (other programs than the row's)
     times = []
     for k in range(WARM_RUNS):
-        with open(work / "verdicts.jsonl", "w") as f:
-            times.append(run(cmd, cache, stdout=f))
+        argv, out = cmd(k)
+        with open(out, "w") as f:
+            times.append(run(argv, cache, stdout=f))
         highs.run_part(k)
-    keys = [_key(json.loads(x)) for x in (work / "verdicts.jsonl").read_text().splitlines()]
-    return float(np.median(times)), keys, highs
-
-
-def verdicts_only_sweep(path: Path, cache: str, scenes: list[dict], baseline: int, work: Path, n_samples: int):
-    """As :func:`verdicts_only`, for a sweep row: ``sweep --verdicts-only`` (the first warm run writes the
-    same seeded samples as the row's, whose verdicts are compared)."""
-    highs = Highs(scenes, baseline, spanning=True)
-    run(["afc-jax", "sweep", str(path), "--out", str(work / "vcold"), "--quiet", "--samples", "0", "--verdicts-only"],
-        cache)  # fmt: skip
-    times = []
-    for k in range(WARM_RUNS):
-        out = work / f"verdicts{k}"
-        samples = str(n_samples if k == 0 else 0)
-        times.append(run(["afc-jax", "sweep", str(path), "--out", str(out), "--quiet", "--samples", samples,
-                          "--verdicts-only"], cache))  # fmt: skip
-        highs.run_part(k)
-    recs = [json.loads(x) for x in (work / "verdicts0" / "samples.jsonl").read_text().splitlines()]
-    return float(np.median(times)), [_key(r) for r in recs], highs
+    answers = work / ("verdicts.jsonl" if sweep_samples is None else "verdicts0/samples.jsonl")
+    return float(np.median(times)), [_key(json.loads(x)) for x in answers.read_text().splitlines()], highs
 
 
 def main(argv=None) -> int:

@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "sweeps"))
 
-from _common import machine, write_campaign  # noqa: E402
+from _common import write_campaign  # noqa: E402
 from highs_oracle import judge, report_key  # noqa: E402
 
 OUT = ROOT / "results" / "oracle_campaign"
@@ -189,13 +189,7 @@ def main(argv=None) -> int:
             bad += row.pop("_disagreements")
             rows.append(row)
             print(json.dumps({k: v for k, v in row.items() if k != "errors"}), flush=True)
-    summary = {
-        "command": " ".join(["python sweeps/oracle_campaign.py", *(argv if argv is not None else sys.argv[1:])]),
-        "machine": machine(),
-        "date": time.strftime("%Y-%m-%d"),
-        "rows": rows,
-    }
-    write_campaign(args.out, summary, bad)
+    write_campaign(args.out, "oracle_campaign.py", argv, {"rows": rows}, bad)
     return 1 if bad or any(r["undecided"] for r in rows) else 0
 
 

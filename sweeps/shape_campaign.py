@@ -37,7 +37,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "sweeps"))
 
 import afc_jax  # noqa: E402
-from _common import machine, write_campaign  # noqa: E402
+from _common import write_campaign  # noqa: E402
 from highs_oracle import judge, report_key  # noqa: E402
 
 OUT = ROOT / "results" / "shape_campaign"
@@ -219,13 +219,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     row, bad = campaign(args.scenes, args.seed)
     print(json.dumps({k: v for k, v in row.items() if k not in ("errors", "variants")}), flush=True)
-    summary = {
-        "command": " ".join(["python sweeps/shape_campaign.py", *(argv if argv is not None else sys.argv[1:])]),
-        "machine": machine(),
-        "date": time.strftime("%Y-%m-%d"),
-        "summary": row,
-    }
-    write_campaign(args.out, summary, bad)
+    write_campaign(args.out, "shape_campaign.py", argv, {"summary": row}, bad)
     return 1 if bad or row["undecided"] or row["errors"] else 0
 
 
